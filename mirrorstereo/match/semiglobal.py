@@ -1,0 +1,130 @@
+"""Semi-global matching through OpenCV's StereoSGBM (Hirschmueller, PAMI 2008).
+
+OpenCV returns int16 disparities in fixed point, 16 units per px. :func:`from_fixed_point` and
+:func:`to_fixed_point` are the only places that scale by 16; everything else works in float px.
+
+Example:
+    >>> import numpy as np
+    >>> raw = np.array([[-16, 0, 40, 16 * 7]], np.int16)  # -16 = (minDisparity - 1) * 16: no value
+    >>> from_fixed_point(raw, min_disparity_px=0)
+    (array([[nan, 0. , 2.5, 7. ]], dtype=float32), array([[False,  True,  True,  True]]))
+    >>> to_fixed_point(np.array([[2.5, 7.0]], np.float32))
+    array([[ 40, 112]], dtype=int16)
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from mirrorstereo.check import check_shape
+from mirrorstereo.match.config import MatcherConfig
+from mirrorstereo.match.consistency import left_right_check
+from mirrorstereo.match.disparity import Disparity
+
+FIXED_POINT_SCALE = 16  # OpenCV's StereoMatcher::DISP_SCALE: 4 fractional bits
+
+_MODES = {
+    "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
+    "hh": cv2.STEREO_SGBM_MODE_HH,
+    "sgbm_3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    "hh4": cv2.STEREO_SGBM_MODE_HH4,
+}
+
+
+def from_fixed_point(raw: np.ndarray, min_disparity_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """Convert OpenCV's fixed-point disparity to px.
+
+    Args:
+        raw: (H, W) int16 as returned by ``StereoSGBM.compute``: px * 16.
+        min_disparity_px: the matcher's minDisparity; OpenCV marks "no value" with
+            ``(minDisparity - 1) * 16``, i.e. anything below ``minDisparity * 16``.
+
+    Returns:
+        disparity_px: (H, W) float32, px; NaN where OpenCV has no value.
+        has_value: (H, W) bool.
+    """
+    raw = np.asarray(raw)
+    has_value = raw >= min_disparity_px * FIXED_POINT_SCALE
+    disparity = raw.astype(np.float32) / FIXED_POINT_SCALE
+    return np.where(has_value, disparity, np.nan).astype(np.float32), has_value
+
+
+def to_fixed_point(disparity_px: np.ndarray) -> np.ndarray:
+    """Convert float px to OpenCV's int16 fixed point (px * 16, rounded); for OpenCV filters that take it."""
+    return np.clip(np.rint(np.asarray(disparity_px, np.float64) * FIXED_POINT_SCALE),
+                   np.iinfo(np.int16).min, np.iinfo(np.int16).max).astype(np.int16)
+
+
+def create_sgbm(config: MatcherConfig) -> cv2.StereoSGBM:
+    """A StereoSGBM set up from ``config``; numDisparities is the range rounded up to OpenCV's multiple
+    of 16 (disparities past ``max_disparity_px`` are discarded by :func:`sgm`)."""
+    params = config.sgm
+    p1, p2 = params.penalties(config.window_size_px)
+    num_disparities = 16 * math.ceil(config.num_disparities / 16)
+    return cv2.StereoSGBM.create(
+        minDisparity=config.min_disparity_px,
+        numDisparities=num_disparities,
+        blockSize=config.window_size_px,
+        P1=p1,
+        P2=p2,
+        disp12MaxDiff=params.disp12_max_diff,
+        preFilterCap=params.pre_filter_cap,
+        uniquenessRatio=params.uniqueness_ratio,
+        speckleWindowSize=params.speckle_window_size,
+        speckleRange=params.speckle_range,
+        mode=_MODES[params.mode],
+    )
+
+
+def _compute_padded(matcher: cv2.StereoSGBM, reference_bgr: np.ndarray, other_bgr: np.ndarray,
+                    config: MatcherConfig) -> np.ndarray:
+    """``matcher.compute`` on both views padded on the left, cropped back to (H, W) int16.
+
+    StereoSGBM leaves its first ``minDisparity + numDisparities`` columns without a value because it
+    cannot try every disparity there; pixels in that band whose true match lies inside the image lose
+    their estimate for nothing (8 % of a 370 px wide view at 32 disparities). Padding both views with
+    replicated border columns lets SGBM evaluate them: a candidate that falls into the padding matches
+    flat, featureless columns and costs more than a real match, and pixels whose match really is off
+    the image are caught by the left-right check.
+    """
+    pad = config.min_disparity_px + matcher.getNumDisparities()
+    padded = [cv2.copyMakeBorder(view, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+              for view in (reference_bgr, other_bgr)]
+    return matcher.compute(padded[0], padded[1])[:, pad:]
+
+
+def sgm(left_bgr: np.ndarray, right_bgr: np.ndarray, config: MatcherConfig) -> Disparity:
+    """Semi-global matching with OpenCV's StereoSGBM plus the shared left-right check.
+
+    The right-reference disparity comes from the same matcher run on both views mirrored left-to-right
+    (mirroring turns "right x matches left x + d" into "x' matches x' - d", SGBM's own convention), so it
+    uses exactly the same parameters and stays positive.
+
+    Args:
+        left_bgr: (H, W, 3) uint8 BGR rectified left view (reference).
+        right_bgr: (H, W, 3) uint8 BGR rectified right view.
+        config: uses the disparity range, ``window_size_px`` (SGBM's blockSize), ``lr_tolerance_px`` and
+            ``config.sgm``.
+
+    Returns:
+        :class:`Disparity` (``cost`` is None: SGBM does not expose it); invalid where SGBM has no value
+        (uniqueness and speckle filters), past ``max_disparity_px`` (numDisparities is rounded up to a
+        multiple of 16) or failing the left-right check.
+    """
+    check_shape(left_bgr, ("H", "W", 3), "left_bgr")
+    check_shape(right_bgr, left_bgr.shape, "right_bgr")
+    matcher = create_sgbm(config)
+    left, has_left = from_fixed_point(_compute_padded(matcher, left_bgr, right_bgr, config),
+                                      config.min_disparity_px)
+    has_left &= left <= config.max_disparity_px
+    if math.isinf(config.lr_tolerance_px):
+        valid = has_left
+    else:
+        mirrored = _compute_padded(matcher, np.ascontiguousarray(right_bgr[:, ::-1]),
+                                   np.ascontiguousarray(left_bgr[:, ::-1]), config)
+        right, _ = from_fixed_point(mirrored[:, ::-1], config.min_disparity_px)
+        valid = left_right_check(np.where(has_left, left, np.nan), right, config.lr_tolerance_px)
+    return Disparity(np.where(has_left, left, 0.0).astype(np.float32), valid)

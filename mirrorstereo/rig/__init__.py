@@ -1,0 +1,1 @@
+"""Rig model: physical spec, virtual-camera geometry, depth models and the calibrated rig."""

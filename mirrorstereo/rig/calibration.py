@@ -1,0 +1,188 @@
+"""The calibrated rig: what `mirrorstereo calibrate` writes and every later stage reads.
+
+Conventions (see the README's conventions page):
+
+* A *view* is the raw frame flipped about the whole frame's centre, ``u' = W - 1 - u`` (each mirror view
+  is mirror-reversed). Both views therefore have the raw frame's size; each holds data in about one half.
+  Each view's ``K`` is expressed in these flipped full-frame pixel coordinates.
+* ``left`` and ``right`` are the stereo-left and stereo-right cameras, decided from the calibrated
+  baseline (the left camera is the one for which the other lies along +x), never from the mirror name.
+  ``mirror`` says which physical mirror each came from (0: the mirror on the camera's -x side).
+* Stereo extrinsics follow OpenCV's stereoCalibrate: ``X_right = R @ X_left + T``, lengths in mm.
+* Rectification follows OpenCV's stereoRectify: ``R_rect`` rotates a view's camera frame into the
+  rectified frame, ``P_rect`` (3, 4) projects rectified points to rectified pixels; ``Q`` (4, 4) maps
+  (u, v, disparity_px, 1) of the rectified left view to homogeneous 3D points in mm.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from mirrorstereo.check import ConfigError
+from mirrorstereo.config import to_mapping
+from mirrorstereo.io.yamlio import load_yaml, save_yaml
+
+# OpenCV accepts 4, 5, 8, 12 or 14 distortion coefficients (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]]).
+DIST_LENGTHS = (4, 5, 8, 12, 14)
+
+
+@dataclass(frozen=True, eq=False)
+class ViewCalibration:
+    """One virtual camera (one mirror view), calibrated.
+
+    Attributes:
+        mirror: index of the physical mirror in the rig spec (0 on the camera's -x side, 1 on +x).
+        K: (3, 3) float64 intrinsics in flipped full-frame pixels.
+        dist: (N,) float64 OpenCV distortion coefficients, N in (4, 5, 8, 12, 14).
+        R_rect: (3, 3) float64 rectifying rotation (view camera frame -> rectified frame).
+        P_rect: (3, 4) float64 rectified projection matrix, px.
+        rms_px: RMS reprojection error of the per-view calibration, px.
+        valid_radius: largest normalised image radius (undistorted x/z) that the calibration data
+            covered; past it the distortion polynomial is extrapolated (and may fold), so it is masked.
+    """
+
+    mirror: int
+    K: np.ndarray
+    dist: np.ndarray
+    R_rect: np.ndarray
+    P_rect: np.ndarray
+    rms_px: float = float("nan")
+    valid_radius: float = float("inf")
+
+    def __post_init__(self) -> None:
+        for name, shape in (("K", (3, 3)), ("R_rect", (3, 3)), ("P_rect", (3, 4))):
+            value = np.asarray(getattr(self, name), dtype=np.float64)
+            if value.shape != shape:
+                raise ValueError(f"{name}: expected shape {shape}, got {value.shape}")
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"{name}: expected finite values")
+            object.__setattr__(self, name, value)
+        dist = np.asarray(self.dist, dtype=np.float64).reshape(-1)
+        if dist.size not in DIST_LENGTHS:
+            raise ValueError(f"dist: expected {DIST_LENGTHS} coefficients, got {dist.size}")
+        if not np.all(np.isfinite(dist)):
+            raise ValueError("dist: expected finite values")
+        object.__setattr__(self, "dist", dist)
+        if self.mirror not in (0, 1):
+            raise ValueError(f"mirror: expected 0 or 1, got {self.mirror}")
+        if self.K[0, 0] <= 0 or self.K[1, 1] <= 0:
+            raise ValueError(f"K: expected positive focal lengths, got fx={self.K[0, 0]}, fy={self.K[1, 1]}")
+
+
+@dataclass(frozen=True, eq=False)
+class RigCalibration:
+    """Both calibrated views, their stereo geometry and the rectification.
+
+    Attributes:
+        frame_size: (w, h) of the raw camera frame, px.
+        rectified_size: (w, h) of each rectified view, px.
+        left: the stereo-left view.
+        right: the stereo-right view.
+        R: (3, 3) rotation, left camera frame -> right camera frame.
+        T: (3,) translation, mm (``X_right = R @ X_left + T``).
+        Q: (4, 4) disparity-to-depth matrix of the rectified left view (OpenCV convention).
+        rig: name of the rig spec the frames came from (informational).
+        split_px: raw-frame column where the two mirrors meet; raw columns below it belong to mirror 0.
+            NaN means the frame's centre, (w - 1) / 2.
+    """
+
+    frame_size: tuple[int, int]
+    rectified_size: tuple[int, int]
+    left: ViewCalibration
+    right: ViewCalibration
+    R: np.ndarray
+    T: np.ndarray
+    Q: np.ndarray
+    rig: str = ""
+    split_px: float = float("nan")
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.split_px):
+            object.__setattr__(self, "split_px", (int(self.frame_size[0]) - 1) / 2.0)
+        for name, shape in (("R", (3, 3)), ("T", (3,)), ("Q", (4, 4))):
+            value = np.asarray(getattr(self, name), dtype=np.float64).reshape(shape)
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"{name}: expected finite values")
+            object.__setattr__(self, name, value)
+        for name in ("frame_size", "rectified_size"):
+            size = tuple(int(s) for s in getattr(self, name))
+            if len(size) != 2 or min(size) <= 0:
+                raise ValueError(f"{name}: expected (w, h) with positive entries, got {size}")
+            object.__setattr__(self, name, size)
+
+    @property
+    def baseline_mm(self) -> float:
+        """Distance between the two virtual camera centres, mm."""
+        return float(np.linalg.norm(self.T))
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length of the rectified views, px."""
+        return float(self.left.P_rect[0, 0])
+
+    def views(self) -> tuple[ViewCalibration, ViewCalibration]:
+        return self.left, self.right
+
+    def raw_columns(self, view: ViewCalibration) -> tuple[float, float]:
+        """(lo, hi) raw-frame columns that ``view``'s mirror owns: below ``split_px`` for mirror 0."""
+        return (-math.inf, self.split_px) if view.mirror == 0 else (self.split_px, math.inf)
+
+
+def save_calibration(path: str | os.PathLike, calib: RigCalibration) -> None:
+    """Write ``calib`` as YAML (matrices as nested lists), atomically."""
+    save_yaml(path, {"mirrorstereo_calibration": 1, **to_mapping(calib)})
+
+
+def load_calibration(path: str | os.PathLike) -> RigCalibration:
+    """Read a calibration YAML written by :func:`save_calibration`.
+
+    Raises:
+        ConfigError: naming the file and the first missing, unknown or malformed field.
+    """
+    data = load_yaml(path)
+    if not isinstance(data, dict) or data.get("mirrorstereo_calibration") != 1:
+        raise ConfigError(f"{path}: not a mirrorstereo calibration file (no 'mirrorstereo_calibration: 1')")
+    data = dict(data)
+    data.pop("mirrorstereo_calibration")
+    return _build(RigCalibration, data, str(path), "")
+
+
+def _build(cls: type, data: dict, source: str, prefix: str):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: {prefix or 'top level'}: expected a mapping")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(data) - set(fields)
+    if unknown:
+        raise ConfigError(f"{source}: {prefix}{sorted(unknown)[0]}: unknown key")
+    kwargs = {}
+    for name, field in fields.items():
+        if name not in data:
+            if field.default is dataclasses.MISSING:
+                raise ConfigError(f"{source}: {prefix}{name}: missing required field")
+            continue
+        value = data[name]
+        if name in ("left", "right"):
+            kwargs[name] = _build(ViewCalibration, value, source, f"{prefix}{name}.")
+            continue
+        try:
+            if name in ("rig",):
+                kwargs[name] = str(value)
+            elif name == "mirror":
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise TypeError
+                kwargs[name] = value
+            elif name in ("rms_px", "valid_radius", "split_px"):
+                kwargs[name] = float(value)
+            else:
+                kwargs[name] = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{source}: {prefix}{name}: malformed value {value!r}") from None
+    try:
+        return cls(**kwargs)
+    except ValueError as err:
+        raise ConfigError(f"{source}: {prefix}{err}") from None

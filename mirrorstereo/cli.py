@@ -102,6 +102,29 @@ def cmd_rectify(args: argparse.Namespace) -> None:
     print("wrote " + ", ".join(str(p) for p in written))
 
 
+def cmd_calib_check(args: argparse.Namespace) -> None:
+    from mirrorstereo.calib.accuracy import evaluate_rig
+
+    print(f"{'rig':<8} {'model':<10} {'held-out RMS px':>16} {'rows px med/max':>16} {'B mm (paraxial)':>16} "
+          f"{'depth err % centre/mid/edge':>28}")
+    for rig_name in args.rig:
+        for model in args.model:
+            r = evaluate_rig(_load_rig(rig_name), model, train=args.train, held_out=args.held_out)
+            rms = "/".join(f"{v:.3f}" for v in r["heldout_rms_px"])
+            rows = f"{r['row_error_median_px']:.3f}/{r['row_error_max_px']:.2f}"
+            base = f"{r['baseline_mm']:.2f} ({r['paraxial_baseline_mm']:.2f})"
+            depth = "/".join(f"{v:.2f}" for v in r["depth_error_pct_centre_mid_periphery"])
+            print(f"{rig_name:<8} {model:<10} {rms:>16} {rows:>16} {base:>16} {depth:>28}", flush=True)
+
+
+def cmd_demo(args: argparse.Namespace) -> None:
+    from mirrorstereo.config import resolve_config
+    from mirrorstereo.eval.demo import run_demo
+
+    run_demo(_load_rig(args.rig), resolve_config(args.scene, "scene"), Path(args.out) if args.out else None,
+             matcher=args.matcher)
+
+
 def cmd_bench(args: argparse.Namespace) -> None:
     from mirrorstereo.eval.bench import bench_sim
 
@@ -148,6 +171,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--calib", required=True)
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_rectify)
+
+    p = sub.add_parser("demo", help="the whole job on the shipped rig and scene, against the simulator's truth")
+    p.add_argument("--rig", default="default")
+    p.add_argument("--scene", default="default")
+    p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default="sgm")
+    p.add_argument("--out", default=None, help="folder for the outputs (default: print only)")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("calib-check", help="calibrate rendered boards and measure on held-out boards")
+    p.add_argument("--rig", nargs="+", default=["default", "planar", "wide"])
+    p.add_argument("--model", nargs="+", default=["standard", "rational", "thin_prism"])
+    p.add_argument("--train", type=int, default=20, help="training boards (default 20)")
+    p.add_argument("--held-out", type=int, default=8, help="held-out boards (default 8)")
+    p.set_defaults(func=cmd_calib_check)
 
     p = sub.add_parser("bench", help="speed benchmarks (medians)")
     p.add_argument("what", choices=["sim"])

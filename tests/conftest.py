@@ -17,9 +17,13 @@ def shipped_rig(name: str):
     return load_rig(resolve_config(name, "rig"))
 
 
+# The distortion model each rig calibrates best with (measured: see the foundation issue's note).
+MODEL = {"default": "standard", "planar": "standard", "wide": "thin_prism"}
+
+
 @functools.lru_cache(maxsize=None)
-def calibrated(name: str, train: int = 16, held_out: int = 6, model: str = "standard"):
-    """(rig, calibration, report, held-out (frame, world corners) list), computed once per session.
+def calibrated(name: str, train: int = 20, held_out: int = 6):
+    """(rig, calibration, report, training and held-out (frame, world corners) lists), once per session.
 
     Training and held-out boards come from different seeds, so the checks never see a training pose.
     """
@@ -29,10 +33,10 @@ def calibrated(name: str, train: int = 16, held_out: int = 6, model: str = "stan
     rig = shipped_rig(name)
     board = BoardSpec()
     frames = render_boards(rig, board, train, seed=1)
-    options = CalibrationOptions(board_corners=board.corners, square_mm=board.square_mm, model=model)
+    options = CalibrationOptions(board_corners=board.corners, square_mm=board.square_mm, model=MODEL[name])
     calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=name)
     held = render_boards(rig, board, held_out, seed=1001)
-    return rig, calib, report, held
+    return rig, calib, report, frames, held
 
 
 @pytest.fixture(params=RIGS)

@@ -43,6 +43,10 @@ class CalibrationOptions:
         min_frames: fewest frames in which both views see the board.
         split_px: raw-frame column where the two mirrors meet (None: the frame's centre).
         rectified_scale: rectified focal length relative to the views' mean focal length.
+        fix_intrinsics: keep the per-view intrinsics in the stereo step (True), or refine them jointly
+            with R and T (False: both views' corners then constrain the shared geometry).
+        max_depth_mm: the farthest depth matching must reach, mm; it sets the rectified right view's
+            disparity offset (``RigCalibration.disparity_offset_px``) so that depth maps to disparity >= 0.
     """
 
     board_corners: tuple[int, int] = (9, 6)
@@ -51,11 +55,15 @@ class CalibrationOptions:
     min_frames: int = 6
     split_px: float | None = None
     rectified_scale: float = 1.0
+    fix_intrinsics: bool = False
+    max_depth_mm: float = 1500.0
 
     def __post_init__(self) -> None:
         if min(self.board_corners) < 3 or not self.square_mm > 0:
             raise ValueError(f"board: expected at least 3x3 corners and a positive square size, got "
                              f"{self.board_corners}, {self.square_mm}")
+        if not self.max_depth_mm > 0:
+            raise ValueError(f"max_depth_mm: expected a positive depth, got {self.max_depth_mm}")
         if self.min_frames < 3:
             raise ValueError(f"min_frames: expected at least 3, got {self.min_frames}")
 
@@ -141,13 +149,14 @@ def detect_board(view: np.ndarray, pattern: tuple[int, int]) -> np.ndarray | Non
     found, corners = cv2.findChessboardCornersSB(grey, pattern, flags=flags)
     if not found:
         return None
-    return _fix_corner_order(grey, corners.astype(np.float32), pattern)
+    return _fix_corner_order(grey, corners.astype(np.float32).reshape(-1, 1, 2), pattern)
 
 
-def _object_points(options: CalibrationOptions) -> np.ndarray:
-    cols, rows = options.board_corners
+def board_object_points(corners: tuple[int, int], square_mm: float) -> np.ndarray:
+    """(cols * rows, 3) float32 board corners in the board frame, OpenCV order (x fastest), mm."""
+    cols, rows = corners
     grid = np.stack(np.meshgrid(np.arange(cols), np.arange(rows)), axis=-1).reshape(-1, 2)
-    return np.concatenate([grid * options.square_mm, np.zeros((len(grid), 1))], axis=1).astype(np.float32)
+    return np.concatenate([grid * square_mm, np.zeros((len(grid), 1))], axis=1).astype(np.float32)
 
 
 def fold_radius(dist: np.ndarray, limit: float = 3.0) -> float:
@@ -189,6 +198,30 @@ def _rectified_window(views, masks, R_rects, f: float, valid_radii) -> tuple[np.
     return P, (w, h)
 
 
+def choose_left(R: np.ndarray, T: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """Decide which view is the stereo-left camera from the calibrated baseline.
+
+    Args:
+        R, T: extrinsics of view 1 relative to view 0 (X_1 = R X_0 + T), T in mm.
+
+    Returns:
+        (index of the left view, R, T) with R, T re-expressed as right relative to left.
+
+    The left camera is the one that sees the other's centre at +x. View 1's centre in view 0's frame is
+    -R^T T; if that lies at -x, view 1 is the left one and the extrinsics are inverted.
+
+    Example:
+        >>> choose_left(np.eye(3), np.array([-80.0, 0.0, 0.0]))[0]
+        0
+        >>> left, R, T = choose_left(np.eye(3), np.array([80.0, 0.0, 0.0]))
+        >>> left, T.tolist()
+        (1, [-80.0, 0.0, 0.0])
+    """
+    if (-R.T @ T)[0] > 0:
+        return 0, R, T
+    return 1, R.T, -R.T @ T
+
+
 def calibrate_frames(frames: list[np.ndarray], options: CalibrationOptions = CalibrationOptions(),
                      names: list[str] | None = None, rig_name: str = "") -> tuple[RigCalibration, CalibrationReport]:
     """Calibrate both views and the stereo pair from raw checkerboard frames.
@@ -226,7 +259,7 @@ def calibrate_frames(frames: list[np.ndarray], options: CalibrationOptions = Cal
         raise CalibrationError(f"only {len(used)} of {len(frames)} frames show the {pattern[0]}x{pattern[1]} "
                                f"board in both views; need at least {options.min_frames}")
 
-    objp = _object_points(options)
+    objp = board_object_points(options.board_corners, options.square_mm)
     object_points = [objp] * len(used)
     flags = MODEL_FLAGS[options.model]
     criteria = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-10)
@@ -237,14 +270,13 @@ def calibrate_frames(frames: list[np.ndarray], options: CalibrationOptions = Cal
         intrinsics.append((K, dist.reshape(-1)))
         rms.append(float(err))
     (K0, d0), (K1, d1) = intrinsics
-    stereo_rms, _, _, _, _, R, T, _, _ = cv2.stereoCalibrate(
+    stereo_rms, K0, d0, K1, d1, R, T, _, _ = cv2.stereoCalibrate(
         object_points, image_points[0], image_points[1], K0, d0, K1, d1, (w, h),
-        flags=cv2.CALIB_FIX_INTRINSIC | flags, criteria=criteria)
-    T = T.reshape(3)
-    # X_1 = R X_0 + T; view 1's centre in view 0's frame is -R^T T. The left camera sees the other at +x.
-    left_mirror = 0 if (-R.T @ T)[0] > 0 else 1
-    if left_mirror == 1:
-        R, T = R.T, -R.T @ T
+        flags=(cv2.CALIB_FIX_INTRINSIC if options.fix_intrinsics else cv2.CALIB_USE_INTRINSIC_GUESS) | flags,
+        criteria=criteria)
+    if not options.fix_intrinsics:  # the joint refinement moved the intrinsics: keep the refined ones
+        intrinsics = [(K0, d0.reshape(-1)), (K1, d1.reshape(-1))]
+    left_mirror, R, T = choose_left(R, T.reshape(3))
     order = (left_mirror, 1 - left_mirror)
     masks = view_masks((w, h), split)
 
@@ -263,12 +295,16 @@ def calibrate_frames(frames: list[np.ndarray], options: CalibrationOptions = Cal
     P, rect_size = _rectified_window([(Kl, dl), (Kr, dr)], [masks[order[0]], masks[order[1]]], [R1, R2],
                                      f, valid_radii)
     baseline = float(np.linalg.norm(T))
+    # Shift the right window so that matched disparities start near 0 at the farthest depth of interest:
+    # the left window's first columns then find their match, and the search range shrinks.
+    offset = float(max(0, math.floor(f * baseline / options.max_depth_mm)))
     P1 = P.copy()
     P2 = P.copy()
+    P2[0, 2] += offset
     P2[0, 3] = -f * baseline  # the rectified right camera sits at +baseline along x
     cx, cy = P[0, 2], P[1, 2]
-    Q = np.array([[1.0, 0, 0, -cx], [0, 1.0, 0, -cy], [0, 0, 0, f], [0, 0, 1.0 / baseline, 0]])
-    # Q above gives Z = f B / d; the sign of row 3 matches OpenCV's for a right camera at +x.
+    # (u, v, d, 1) -> (u - cx, v - cy, f, (d + offset) / B): Z = f B / (d + offset)
+    Q = np.array([[1.0, 0, 0, -cx], [0, 1.0, 0, -cy], [0, 0, 0, f], [0, 0, 1.0 / baseline, offset / baseline]])
     left = ViewCalibration(order[0], Kl, dl, R1, P1, rms[order[0]], valid_radii[0])
     right = ViewCalibration(order[1], Kr, dr, R2, P2, rms[order[1]], valid_radii[1])
     calib = RigCalibration(frame_size=(w, h), rectified_size=rect_size, left=left, right=right, R=R, T=T, Q=Q,

@@ -34,7 +34,13 @@ def print_table(rows: list[tuple[str, dict[str, float]]]) -> None:
 
 
 def bench_sim(rig, repeats: int = 20) -> dict[str, dict[str, float]]:
-    """Time the ray tracer on the shipped default scene at the rig's resolution, no supersampling."""
+    """Time the ray tracer on the shipped default scene at the rig's resolution, no supersampling.
+
+    Other processes share the cores, so the load average is printed with the table: compare runs made
+    under similar load only.
+    """
+    import os
+
     from mirrorstereo.config import resolve_config
     from mirrorstereo.sim.raytrace import mirror_rays
     from mirrorstereo.sim.render import RenderOptions, render
@@ -42,13 +48,16 @@ def bench_sim(rig, repeats: int = 20) -> dict[str, dict[str, float]]:
 
     scene = load_scene(resolve_config("default", "scene"))
     t0 = time.perf_counter()
-    mirror_rays(rig, 1)
+    rays = mirror_rays(rig, 1)
+    _ = rays.rows, rays.groups  # the other per-rig caches (ray rows, tile cones) belong to the setup too
     setup = time.perf_counter() - t0
+    load_before = os.getloadavg()[0]
     results = {}
     for threads in (1, 2):
         options = RenderOptions(threads=threads)
         results[f"render {rig.camera.resolution[0]}x{rig.camera.resolution[1]}, {threads} thread(s)"] = \
             time_call(lambda: render(rig, scene, options), repeats)
     print(f"rig {rig.name!r}: mirror rays traced once in {1e3 * setup:.0f} ms (cached per rig)")
+    print(f"1-min load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after, on {os.cpu_count()} cores")
     print_table(list(results.items()))
     return results

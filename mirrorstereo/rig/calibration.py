@@ -11,7 +11,9 @@ Conventions (see the README's conventions page):
 * Stereo extrinsics follow OpenCV's stereoCalibrate: ``X_right = R @ X_left + T``, lengths in mm.
 * Rectification follows OpenCV's stereoRectify: ``R_rect`` rotates a view's camera frame into the
   rectified frame, ``P_rect`` (3, 4) projects rectified points to rectified pixels; ``Q`` (4, 4) maps
-  (u, v, disparity_px, 1) of the rectified left view to homogeneous 3D points in mm.
+  (u, v, disparity_px, 1) of the rectified left view to homogeneous 3D points in mm. The right view's
+  principal point may sit ``disparity_offset_px`` to the right of the left's, so that a matcher's
+  disparities start near zero at the farthest depth: true disparity = matched + offset.
 """
 
 from __future__ import annotations
@@ -119,6 +121,15 @@ class RigCalibration:
     def baseline_mm(self) -> float:
         """Distance between the two virtual camera centres, mm."""
         return float(np.linalg.norm(self.T))
+
+    @property
+    def disparity_offset_px(self) -> float:
+        """cx_right - cx_left of the rectified views, px: true disparity = matched disparity + offset.
+
+        A matcher compares the rectified images as they are, so it measures d - offset; depth is
+        f B / (matched + offset) (this is what ``Q`` encodes).
+        """
+        return float(self.right.P_rect[0, 2] - self.left.P_rect[0, 2])
 
     @property
     def focal_px(self) -> float:

@@ -1,14 +1,17 @@
 """The ray tracer of the physical rig: camera ray -> mirror cap (law of reflection) -> nearest surface.
 
 The first half of every path (camera to mirror) depends only on the rig, so :class:`MirrorRays` traces it
-once per rig and supersampling factor and every frame reuses it; a frame then costs one intersection
-per primitive over all reflected rays. Everything is vectorised over rays (float64 numpy).
+once per rig and supersampling factor and every frame reuses it, together with bounding cones of the rays
+of small tiles of pixels (:class:`RayGroups`) that let a frame intersect each bounded primitive with only
+the rays that may reach it. Everything is vectorised over rays (float64 numpy).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -106,6 +109,123 @@ class MirrorRays:
     @property
     def hit(self) -> np.ndarray:
         return self.mirror_id >= 0
+
+    @functools.cached_property
+    def miss_index(self) -> np.ndarray:
+        """(K,) intp: the rays that miss both mirrors."""
+        return np.flatnonzero(~self.hit)
+
+    @functools.cached_property
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """:attr:`origin` and :attr:`direction` as rows, two (3, N) float64 arrays (NaN where no mirror is hit).
+
+        Rows keep each component contiguous, which the scene stage's vector arithmetic needs to be fast.
+        """
+        return np.ascontiguousarray(self.origin.T), np.ascontiguousarray(self.direction.T)
+
+    @functools.cached_property
+    def groups(self) -> RayGroups:
+        """Bounding cones of the rays of each tile of :data:`TILE_PX` x :data:`TILE_PX` pixels (row-major)."""
+        h, w, per_pixel = self.shape
+        # pixel (v, u) of each tile slot; tiles cut by the frame's edge repeat their last row or column
+        v = np.minimum(np.arange(-(-h // TILE_PX) * TILE_PX), h - 1).reshape(-1, 1, TILE_PX, 1)
+        u = np.minimum(np.arange(-(-w // TILE_PX) * TILE_PX), w - 1).reshape(1, -1, 1, TILE_PX)
+        pixel = (v * w + u).reshape(-1, TILE_PX * TILE_PX)
+        rays = (pixel[:, :, None] * per_pixel + np.arange(per_pixel)).reshape(len(pixel), -1)
+        return ray_groups(*self.rows, rays)
+
+    def chunks(self, count: int) -> list[tuple[slice, slice]]:
+        """Split the rays into ``count`` contiguous parts along rows of tiles (fewer if there are fewer rows).
+
+        Returns, per part, (its groups in :attr:`groups`, its rays) as slices.
+        """
+        h, w, per_pixel = self.shape
+        tiles_down, tiles_across = -(-h // TILE_PX), -(-w // TILE_PX)
+        bounds = np.linspace(0, tiles_down, min(count, tiles_down) + 1).astype(int)
+        return [(slice(a * tiles_across, b * tiles_across),
+                 slice(min(a * TILE_PX, h) * w * per_pixel, min(b * TILE_PX, h) * w * per_pixel))
+                for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+TILE_PX = 4  # pixels per side of the tiles whose rays share a bounding cone: small tiles, narrow cones
+
+
+@dataclass(frozen=True)
+class RayGroups:
+    """Conservative bounds of groups of rays, for culling a whole group with one test.
+
+    Every finite ray of group g starts within ``origin_radius[g]`` of ``origin[:, g]`` and points within
+    the half-angle of the unit ``axis[:, g]``. A group without a finite ray has NaN bounds and is never
+    culled (its rays miss everything anyway).
+
+    Attributes:
+        rays: (G, k) intp, the rays of each group (a ray may be listed twice: tracing it twice is harmless).
+        origin: (3, G) float64 mm, as rows. origin_radius: (G,) mm. axis: (3, G) unit, as rows.
+        cos_half_angle, sin_half_angle: (G,) of the cone's half-angle (cos -1 for a cone wider than a
+            half-space, which is never culled).
+        first_ray: :meth:`rays_near` returns ray indices less this (the first ray of a chunk).
+    """
+
+    rays: np.ndarray
+    origin: np.ndarray
+    origin_radius: np.ndarray
+    axis: np.ndarray
+    cos_half_angle: np.ndarray
+    sin_half_angle: np.ndarray
+    first_ray: int = 0
+
+    def select(self, groups: slice, rays: slice) -> RayGroups:
+        """The groups ``groups``, as a view, for a chunk of rays starting at ``rays.start``."""
+        return RayGroups(self.rays[groups], self.origin[:, groups], self.origin_radius[groups],
+                         self.axis[:, groups], self.cos_half_angle[groups], self.sin_half_angle[groups],
+                         rays.start)
+
+    def rays_near(self, centre: np.ndarray, radius: float) -> np.ndarray:
+        """(k,) intp: the rays of every group that may pass within ``radius`` of ``centre``.
+
+        A ray from p (|p - origin| <= r0) along u (angle(u, axis) <= theta) that meets the ball (centre,
+        radius) has a parallel twin from ``origin`` that meets the ball grown by r0, so its direction lies
+        within alpha = asin((radius + r0) / dist) of the direction v to the centre: angle(axis, v) <=
+        theta + alpha, tested as cos(angle) >= cos(theta + alpha). The margins (1 um on the radius, 1e-9
+        on the cosine) absorb round-off; they only let a few more rays through to the exact test.
+        """
+        v = [centre[k] - self.origin[k] for k in range(3)]
+        dist = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        sin_alpha = (radius + 1e-3 + self.origin_radius) / dist
+        with np.errstate(invalid="ignore"):
+            cos_alpha = np.sqrt(1.0 - sin_alpha * sin_alpha)  # NaN inside the grown ball: kept below
+        cos_limit = self.cos_half_angle * cos_alpha - self.sin_half_angle * sin_alpha - 1e-9
+        along = self.axis[0] * v[0] + self.axis[1] * v[1] + self.axis[2] * v[2]
+        far = (sin_alpha < 1.0) & (along < cos_limit * dist)  # NaN compares False: kept
+        far &= self.cos_half_angle > 0.0  # a cone wider than a half-space is never culled
+        rays = self.rays[~far].ravel()
+        return rays - self.first_ray if self.first_ray else rays
+
+
+def ray_groups(origin: np.ndarray, direction: np.ndarray, rays: np.ndarray) -> RayGroups:
+    """Bounding cones (:class:`RayGroups`) of the groups of rays ``rays`` (G, k), indices into the rays given
+    as rows: origin, direction (3, N), unit directions (NaN rays are ignored)."""
+    o = origin.T[rays]  # (G, k, 3)
+    d = direction.T[rays]
+    with warnings.catch_warnings(), np.errstate(invalid="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN groups: NaN bounds, never culled
+        centre = np.nanmean(o, axis=1)
+        radius = np.sqrt(np.nanmax(np.sum((o - centre[:, None]) ** 2, axis=2), axis=1))
+        axis = np.nansum(d, axis=1)
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        cos = np.sum(d * axis[:, None], axis=2)
+        sin = np.linalg.norm(np.cross(d, axis[:, None]), axis=2)
+        half_angle = np.nanmax(np.arctan2(sin, cos), axis=1) + 1e-9  # atan2: accurate for small angles
+    wide = ~(half_angle < np.pi / 2)  # NaN too
+    cos_half = np.where(wide, -1.0, np.cos(half_angle))
+    sin_half = np.where(wide, 0.0, np.sin(half_angle))
+    return RayGroups(rays, np.ascontiguousarray(centre.T), radius, np.ascontiguousarray(axis.T), cos_half,
+                     sin_half)
+
+
+def consecutive_groups(count: int, size: int = 16) -> np.ndarray:
+    """(G, size) intp: runs of ``size`` consecutive rays out of ``count`` (the last repeats its last ray)."""
+    return np.minimum(np.arange(-(-count // size) * size), max(count - 1, 0)).reshape(-1, size)
 
 
 @functools.lru_cache(maxsize=8)

@@ -110,6 +110,9 @@ def load_scene(path: str | os.PathLike) -> SceneSpec:
 
 # --------------------------------------------------------------------------------------------------
 # Compiled primitives: world-frame pose plus vectorised intersection.
+#
+# The kernels below take rays and points as *rows*: (3, N) arrays (or three (N,) arrays), one contiguous
+# vector per component; column slices of the (N, 3) layout cost several times as much per operation.
 
 
 def rows_times(v: np.ndarray, M: np.ndarray) -> np.ndarray:
@@ -118,6 +121,19 @@ def rows_times(v: np.ndarray, M: np.ndarray) -> np.ndarray:
     Much faster than a BLAS call for this shape and free of BLAS thread contention.
     """
     return v[:, 0:1] * M[0] + v[:, 1:2] * M[1] + v[:, 2:3] * M[2]
+
+
+def rows_rotate(v, M: np.ndarray, columns: tuple[int, ...] = (0, 1, 2)) -> np.ndarray:
+    """:func:`rows_times` for rows, ``(v.T @ M).T`` for (3, N) ``v``, summed in the same order; only the
+    output rows ``columns`` (len(columns), N) are computed."""
+    n = len(v[0])
+    out = np.empty((len(columns), n))
+    tmp = np.empty(n)
+    for row, j in zip(out, columns):
+        np.multiply(v[0], M[0, j], out=row)
+        row += np.multiply(v[1], M[1, j], out=tmp)
+        row += np.multiply(v[2], M[2, j], out=tmp)
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,30 +148,81 @@ class Primitive:
     def to_local(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return rows_times(o - self.centre, self.R), rows_times(d, self.R)
 
+    def to_local_rows(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`to_local` for rays as rows, (3, N) -> (3, N)."""
+        return rows_rotate(o - self.centre[:, None], self.R), rows_rotate(d, self.R)
+
+    def bounding_sphere(self) -> tuple[np.ndarray, float] | None:
+        """(centre (3,) world mm, radius mm) of a ball holding the whole primitive; None if unbounded."""
+        spec = self.spec
+        local_centre = np.zeros(3)
+        if spec.kind == "plane":
+            if not all(math.isfinite(s) for s in spec.size_mm[:2]):
+                return None
+            radius = math.hypot(spec.size_mm[0] / 2, spec.size_mm[1] / 2)
+        elif spec.kind == "board":
+            x0, x1, y0, y1 = board_extent_mm(spec)
+            local_centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
+            radius = math.hypot((x1 - x0) / 2, (y1 - y0) / 2)
+        elif spec.kind == "sphere":
+            radius = spec.radius_mm
+        elif spec.kind == "box":
+            radius = float(np.linalg.norm(spec.size_mm)) / 2
+        else:
+            radius = math.hypot(spec.radius_mm, spec.height_mm / 2)
+        return self.centre + self.R @ local_centre, radius
+
     def intersect(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Ray parameter of the first hit (N,), inf where the ray misses."""
-        lo, ld = self.to_local(o, d)
+        return self.intersect_rows(o.T, d.T)[0]
+
+    def intersect_local(self, lo: np.ndarray, ld: np.ndarray) -> np.ndarray:
+        """:meth:`intersect` for rays already in the object frame, as rows (3, N)."""
         return _INTERSECT[self.spec.kind](self.spec, lo, ld)
+
+    def intersect_rows(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`intersect` for world rays given as rows, o, d (3, N).
+
+        Returns:
+            t: (N,) ray parameter of the first hit, inf where the ray misses.
+            descent: (N,) z component of the rays' object-frame directions (on a plane or board, its
+                sign tells which side a ray comes from).
+        """
+        if self.spec.kind == "plane" and not any(math.isfinite(s) for s in self.spec.size_mm[:2]):
+            # an unbounded plane needs only the rays' local z (the height above it and the rate of descent)
+            lo_z = self.points_to_local(o, (2,))[0]
+            ld_z = rows_rotate(d, self.R, (2,))[0]
+            return _plane_t(self.spec, (None, None, lo_z), (None, None, ld_z)), ld_z
+        lo, ld = self.to_local_rows(o, d)
+        return self.intersect_local(lo, ld), ld[2]
+
+    def points_to_local(self, p: np.ndarray, columns: tuple[int, ...] = (0, 1, 2)) -> np.ndarray:
+        """Object-frame coordinates ``columns`` (len(columns), N) of world points given as rows, p (3, N)."""
+        return rows_rotate([p[0] - self.centre[0], p[1] - self.centre[1], p[2] - self.centre[2]], self.R,
+                           columns)
+
+    def normal_local(self, local: np.ndarray) -> np.ndarray:
+        """Outward unit normals (3, N) in the object frame at surface points ``local`` (3, N), object frame."""
+        return _NORMAL[self.spec.kind](self.spec, local)
 
     def surface(self, o: np.ndarray, d: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Hit points in the object frame (N, 3) and world unit normals (N, 3) facing the ray."""
         lo, ld = self.to_local(o, d)
         local = lo + t[:, None] * ld
-        normal_local = _NORMAL[self.spec.kind](self.spec, local)
-        normal = rows_times(normal_local, self.R.T)
+        normal = rows_times(np.asarray(self.normal_local(local.T)).T, self.R.T)
         facing = np.sum(normal * d, axis=1) > 0
         normal[facing] *= -1
         return local, normal
 
 
-def _plane_t(spec: PrimitiveSpec, o: np.ndarray, d: np.ndarray, half: tuple[float, float] | None = None):
+def _plane_t(spec: PrimitiveSpec, o, d, half: tuple[float, float] | None = None):
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = -o[:, 2] / d[:, 2]
-    t = np.where(np.isfinite(t) & (t > EPS_MM), t, np.inf)
+        t = -o[2] / d[2]
+    t = np.where((t > EPS_MM) & (t < np.inf), t, np.inf)
     hx, hy = half if half is not None else (spec.size_mm[0] / 2, spec.size_mm[1] / 2)
     if math.isfinite(hx) or math.isfinite(hy):
-        p = o + np.where(np.isfinite(t), t, 0.0)[:, None] * d
-        outside = (np.abs(p[:, 0]) > hx) | (np.abs(p[:, 1]) > hy)
+        t_or_0 = np.where(t < np.inf, t, 0.0)
+        outside = (np.abs(o[0] + t_or_0 * d[0]) > hx) | (np.abs(o[1] + t_or_0 * d[1]) > hy)
         t = np.where(outside, np.inf, t)
     return t
 
@@ -167,15 +234,15 @@ def board_extent_mm(spec: PrimitiveSpec) -> tuple[float, float, float, float]:
     return -2 * s, (cols + 1) * s, -2 * s, (rows + 1) * s
 
 
-def _board_t(spec: PrimitiveSpec, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+def _board_t(spec: PrimitiveSpec, o, d) -> np.ndarray:
     x0, x1, y0, y1 = board_extent_mm(spec)
-    shift = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
-    return _plane_t(spec, o - shift, d, ((x1 - x0) / 2, (y1 - y0) / 2))
+    shifted = (o[0] - (x0 + x1) / 2, o[1] - (y0 + y1) / 2, o[2])
+    return _plane_t(spec, shifted, d, ((x1 - x0) / 2, (y1 - y0) / 2))
 
 
-def _sphere_t(spec: PrimitiveSpec, o: np.ndarray, d: np.ndarray) -> np.ndarray:
-    b = np.sum(o * d, axis=1)
-    c = np.sum(o * o, axis=1) - spec.radius_mm**2
+def _sphere_t(spec: PrimitiveSpec, o, d) -> np.ndarray:
+    b = o[0] * d[0] + o[1] * d[1] + o[2] * d[2]
+    c = o[0] * o[0] + o[1] * o[1] + o[2] * o[2] - spec.radius_mm**2
     disc = b * b - c
     root = np.sqrt(np.maximum(disc, 0.0))
     t = -b - root
@@ -183,35 +250,39 @@ def _sphere_t(spec: PrimitiveSpec, o: np.ndarray, d: np.ndarray) -> np.ndarray:
     return np.where((disc >= 0) & (t > EPS_MM), t, np.inf)
 
 
-def _box_t(spec: PrimitiveSpec, o: np.ndarray, d: np.ndarray) -> np.ndarray:
-    half = np.asarray(spec.size_mm) / 2
+def _box_t(spec: PrimitiveSpec, o, d) -> np.ndarray:
+    t_near = t_far = None
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / d
-        t1 = (-half - o) * inv
-        t2 = (half - o) * inv
-    t_near = np.nanmax(np.minimum(t1, t2), axis=1)
-    t_far = np.nanmin(np.maximum(t1, t2), axis=1)
+        for axis, half in enumerate(np.asarray(spec.size_mm) / 2):
+            inv = 1.0 / d[axis]
+            t1 = (-half - o[axis]) * inv
+            t2 = (half - o[axis]) * inv
+            lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
+            # fmax / fmin skip NaN slabs (a ray in a slab's boundary plane) as nanmax / nanmin would
+            t_near = lo if t_near is None else np.fmax(t_near, lo)
+            t_far = hi if t_far is None else np.fmin(t_far, hi)
     t = np.where(t_near > EPS_MM, t_near, t_far)
     return np.where((t_far >= t_near) & (t > EPS_MM), t, np.inf)
 
 
-def _cylinder_t(spec: PrimitiveSpec, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+def _cylinder_t(spec: PrimitiveSpec, o, d) -> np.ndarray:
     r, half_h = spec.radius_mm, spec.height_mm / 2
-    a = d[:, 0] ** 2 + d[:, 1] ** 2
-    b = o[:, 0] * d[:, 0] + o[:, 1] * d[:, 1]
-    c = o[:, 0] ** 2 + o[:, 1] ** 2 - r * r
+    a = d[0] ** 2 + d[1] ** 2
+    b = o[0] * d[0] + o[1] * d[1]
+    c = o[0] ** 2 + o[1] ** 2 - r * r
     disc = b * b - a * c
     with np.errstate(divide="ignore", invalid="ignore"):
         root = np.sqrt(np.maximum(disc, 0.0))
-        best = np.full(len(o), np.inf)
+        best = np.full(len(a), np.inf)
         for t_side in ((-b - root) / a, (-b + root) / a):
-            z = o[:, 2] + t_side * d[:, 2]
+            z = o[2] + t_side * d[2]
             ok = (disc >= 0) & (a > 1e-12) & (t_side > EPS_MM) & (np.abs(z) <= half_h)
             best = np.where(ok & (t_side < best), t_side, best)
         for cap in (-half_h, half_h):
-            t_cap = (cap - o[:, 2]) / d[:, 2]
-            p = o + np.nan_to_num(t_cap, posinf=0.0, neginf=0.0)[:, None] * d
-            ok = np.isfinite(t_cap) & (t_cap > EPS_MM) & (p[:, 0] ** 2 + p[:, 1] ** 2 <= r * r)
+            t_cap = (cap - o[2]) / d[2]
+            t_or_0 = np.nan_to_num(t_cap, posinf=0.0, neginf=0.0)
+            x, y = o[0] + t_or_0 * d[0], o[1] + t_or_0 * d[1]
+            ok = np.isfinite(t_cap) & (t_cap > EPS_MM) & (x ** 2 + y ** 2 <= r * r)
             best = np.where(ok & (t_cap < best), t_cap, best)
     return best
 
@@ -221,7 +292,7 @@ _INTERSECT = {"plane": _plane_t, "board": _board_t, "sphere": _sphere_t, "box": 
 
 
 def _plane_normal(spec, p):
-    return np.broadcast_to(np.array([0.0, 0.0, 1.0]), p.shape).copy()
+    return np.broadcast_to(np.array([[0.0], [0.0], [1.0]]), np.shape(p))
 
 
 def _sphere_normal(spec, p):
@@ -229,18 +300,20 @@ def _sphere_normal(spec, p):
 
 
 def _box_normal(spec, p):
-    scaled = np.abs(p) / (np.asarray(spec.size_mm) / 2)
-    axis = np.argmax(scaled, axis=1)
+    scaled = np.abs(p) / (np.asarray(spec.size_mm)[:, None] / 2)
+    axis = np.argmax(scaled, axis=0)
+    columns = np.arange(p.shape[1])
     n = np.zeros_like(p)
-    n[np.arange(len(p)), axis] = np.sign(p[np.arange(len(p)), axis])
+    n[axis, columns] = np.sign(p[axis, columns])
     return n
 
 
 def _cylinder_normal(spec, p):
-    on_cap = np.abs(np.abs(p[:, 2]) - spec.height_mm / 2) < 1e-6 * max(1.0, spec.height_mm)
-    side = np.stack([p[:, 0], p[:, 1], np.zeros(len(p))], axis=1) / spec.radius_mm
-    cap = np.stack([np.zeros(len(p)), np.zeros(len(p)), np.sign(p[:, 2])], axis=1)
-    return np.where(on_cap[:, None], cap, side)
+    on_cap = np.abs(np.abs(p[2]) - spec.height_mm / 2) < 1e-6 * max(1.0, spec.height_mm)
+    zero = np.zeros(p.shape[1])
+    side = np.stack([p[0] / spec.radius_mm, p[1] / spec.radius_mm, zero])
+    cap = np.stack([zero, zero, np.sign(p[2])])
+    return np.where(on_cap, cap, side)
 
 
 _NORMAL = {"plane": _plane_normal, "board": _plane_normal, "sphere": _sphere_normal, "box": _box_normal,

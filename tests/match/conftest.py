@@ -1,7 +1,7 @@
 """Shared synthetic pairs for the matcher tests (built in layered_scene.py)."""
 
 import pytest
-from layered_scene import make_layered_scene
+from tests.match.layered_scene import make_layered_scene
 
 
 @pytest.fixture(scope="session")

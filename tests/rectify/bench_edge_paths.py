@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import onnxruntime as ort
 import torch
-from example_rig import make_calibration, smooth_frame
+from tests.rectify.example_rig import make_calibration, smooth_frame
 
 from mirrorstereo.rectify import Rectifier, export_onnx, rectification_grid, rectification_maps, \
     rectification_valid

@@ -1,7 +1,7 @@
 """Shared calibrations for the rectify tests (built in example_rig.py, OpenCV only)."""
 
 import pytest
-from example_rig import make_calibration
+from tests.rectify.example_rig import make_calibration
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 from kornia.geometry.transform import remap
-from example_rig import DIST_LEFT, make_calibration
+from tests.rectify.example_rig import DIST_LEFT, make_calibration
 
 from mirrorstereo.check import InputError, ShapeError
 from mirrorstereo.rectify import (

@@ -4,7 +4,7 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 import torch
-from example_rig import smooth_frame
+from tests.rectify.example_rig import smooth_frame
 
 from mirrorstereo.io import read_image
 from mirrorstereo.rectify import Rectifier, export_onnx, rectification_maps, write_rectified

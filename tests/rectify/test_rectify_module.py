@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 import torch
-from example_rig import smooth_frame
+from tests.rectify.example_rig import smooth_frame
 from kornia.geometry.conversions import axis_angle_to_rotation_matrix, rotation_matrix_to_axis_angle
 from torch.func import functional_call
 

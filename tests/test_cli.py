@@ -1,0 +1,100 @@
+"""The mirrorstereo command end to end: outputs on success, one line and exit code 2 on bad input."""
+
+import re
+
+import numpy as np
+import pytest
+
+from mirrorstereo.cli import main
+from mirrorstereo.io import read_image, write_image
+from mirrorstereo.rig.calibration import load_calibration, save_calibration
+from tests.conftest import calibrated
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_render_writes_frame_and_truth(tmp_path, capsys):
+    code, out, _ = run(capsys, "render", "--rig", "planar", "--supersample", "1", "--out", tmp_path)
+    assert code == 0
+    assert read_image(tmp_path / "frame.png").shape == (480, 640, 3)
+    truth = np.load(tmp_path / "truth.npz")
+    assert truth["points_mm"].shape == (480, 640, 3) and set(truth.files) == {"points_mm", "object_id", "mirror_id"}
+
+
+def test_calibrate_then_rectify(tmp_path, capsys):
+    _, _, _, train, held = calibrated("default")
+    capsys.readouterr()  # drop the fixture's progress bars
+    paths = []
+    for i, (frame, _) in enumerate(train):
+        paths.append(tmp_path / f"board_{i:02d}.png")
+        write_image(paths[-1], frame.image)
+    out_file = tmp_path / "calib" / "rig-calib.yaml"
+    code, out, err = run(capsys, "calibrate", *paths, "--board", "9x6", "--square-mm", "16", "--out", out_file)
+    assert code == 0, err
+    assert "stereo-left view: mirror 1" in out
+    calib = load_calibration(out_file)
+    assert calib.left.mirror == 1 and 75 < calib.baseline_mm < 90
+
+    write_image(tmp_path / "frame.png", held[0][0].image)
+    code, out, err = run(capsys, "rectify", tmp_path / "frame.png", "--calib", out_file, "--out", tmp_path / "rect")
+    assert code == 0, err
+    left = read_image(tmp_path / "rect" / "left.png")
+    w, h = calib.rectified_size
+    assert left.shape == (h, w, 3)
+    assert read_image(tmp_path / "rect" / "side_by_side.png").shape[1] >= 2 * w
+
+
+def _one_error_line(err: str) -> str:
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_calibrate_errors(tmp_path, capsys):
+    capsys.readouterr()
+    blank = tmp_path / "blank.png"
+    write_image(blank, np.zeros((480, 640, 3), np.uint8))
+    truncated = tmp_path / "truncated.png"
+    truncated.write_bytes(blank.read_bytes()[:40])
+    out_file = tmp_path / "rig-calib.yaml"
+    code, _, err = run(capsys, "calibrate", blank, blank, blank, "--board", "9x6", "--square-mm", "16",
+                       "--out", out_file)
+    assert code == 2 and "only 0 of 3 frames" in _one_error_line(err) and not out_file.exists()
+    code, _, err = run(capsys, "calibrate", truncated, "--board", "9x6", "--square-mm", "16", "--out", out_file)
+    assert code == 2 and str(truncated) in _one_error_line(err) and not out_file.exists()
+    code, _, err = run(capsys, "calibrate", tmp_path / "missing.png", "--board", "9x6", "--square-mm", "16",
+                       "--out", out_file)
+    assert code == 2 and "file not found" in _one_error_line(err)
+
+
+def test_rectify_errors(tmp_path, capsys):
+    _, calib, _, _, _ = calibrated("planar")
+    capsys.readouterr()  # drop the fixture's progress bars
+    good = tmp_path / "rig-calib.yaml"
+    save_calibration(good, calib)
+    small = tmp_path / "small.png"
+    write_image(small, np.zeros((240, 320, 3), np.uint8))
+    code, _, err = run(capsys, "rectify", small, "--calib", good, "--out", tmp_path / "out")
+    assert code == 2 and "320x240 px but the calibration" in _one_error_line(err)
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+    broken = tmp_path / "broken.yaml"
+    broken.write_text(good.read_text().replace("rectified_size:", "rectified_sise:"))
+    code, _, err = run(capsys, "rectify", small, "--calib", broken, "--out", tmp_path / "out")
+    assert code == 2 and "rectified_sise: unknown key" in _one_error_line(err)
+
+    nan = tmp_path / "nan.yaml"
+    text = good.read_text()
+    nan.write_text(re.sub(r"dist: \[[-+0-9.e]+", "dist: [.nan", text, count=1))
+    code, _, err = run(capsys, "rectify", small, "--calib", nan, "--out", tmp_path / "out")
+    assert code == 2 and str(nan) in _one_error_line(err)
+
+    file_as_dir = tmp_path / "afile"
+    file_as_dir.write_text("x")
+    write_image(tmp_path / "frame.png", np.zeros((480, 640, 3), np.uint8))
+    code, _, err = run(capsys, "rectify", tmp_path / "frame.png", "--calib", good, "--out", file_as_dir)
+    assert code == 2 and "afile" in _one_error_line(err)

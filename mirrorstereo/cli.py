@@ -87,19 +87,59 @@ def cmd_calibrate(args: argparse.Namespace) -> None:
     print(f"wrote {args.out}")
 
 
-def cmd_rectify(args: argparse.Namespace) -> None:
+def _calibrated_frame(frame_path: str, calib_path: str):
+    """Load a calibration and a raw frame, and check that they fit each other."""
     from mirrorstereo.io import read_image
-    from mirrorstereo.rectify import write_rectified
     from mirrorstereo.rig.calibration import load_calibration
 
-    calib = load_calibration(args.calib)
-    frame = read_image(args.frame)
+    calib = load_calibration(calib_path)
+    frame = read_image(frame_path)
     w, h = calib.frame_size
     if frame.shape[:2] != (h, w):
-        raise InputError(f"{args.frame}: frame is {frame.shape[1]}x{frame.shape[0]} px but the calibration "
-                         f"{args.calib} expects {w}x{h}")
+        raise InputError(f"{frame_path}: frame is {frame.shape[1]}x{frame.shape[0]} px but the calibration "
+                         f"{calib_path} expects {w}x{h}")
+    return calib, frame
+
+
+def cmd_rectify(args: argparse.Namespace) -> None:
+    from mirrorstereo.rectify import write_rectified
+
+    calib, frame = _calibrated_frame(args.frame, args.calib)
     written = write_rectified(frame, calib, Path(args.out))
     print("wrote " + ", ".join(str(p) for p in written))
+
+
+def print_objects(objects) -> None:
+    """Summary table of per-object measurements."""
+    print(f"{'object':>6} {'distance mm':>12} {'area mm2':>11} {'volume mm3':>12} {'points':>7}")
+    for o in objects:
+        print(f"{o.label:>6} {o.distance_mm:>12.1f} {o.area_mm2:>11.0f} {o.volume_mm3:>12.0f} {o.point_count:>7}")
+
+
+def cmd_reconstruct(args: argparse.Namespace) -> None:
+    from mirrorstereo.match import MatcherConfig
+    from mirrorstereo.recon import max_disparity_px, reconstruct_frame
+    from mirrorstereo.recon.report import write_reconstruction
+
+    calib, frame = _calibrated_frame(args.frame, args.calib)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: cannot write the outputs there, it is a file")
+    rig = _load_rig(args.rig) if args.depth_model == "mirror" else None
+    max_d = args.max_disparity or max_disparity_px(calib, args.near_mm)
+    matcher = MatcherConfig(name=args.matcher, max_disparity_px=max_d)
+    print(f"reconstruct: {args.frame} ({frame.shape[1]}x{frame.shape[0]}), matcher {args.matcher}, disparity 0..{max_d} px, "
+          f"depth model {args.depth_model}", flush=True)
+    result = reconstruct_frame(frame, calib, matcher, rig=rig, depth_model=args.depth_model)
+    for stage, seconds in result.timings_s.items():
+        print(f"  {stage:<10} {1e3 * seconds:8.1f} ms")
+    for message in result.warnings:
+        print(f"warning: {message}")
+    written = write_reconstruction(result, out, calib.disparity_offset_px,
+                                   {"frame": str(args.frame), "calibration": str(args.calib),
+                                    "matcher": args.matcher, "max_disparity_px": max_d})
+    print(f"{len(result.cloud)} points, {len(result.objects)} objects; wrote {len(written)} files to {out}")
+    print_objects(result.objects)
 
 
 def cmd_calib_check(args: argparse.Namespace) -> None:
@@ -122,7 +162,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
     from mirrorstereo.eval.demo import run_demo
 
     run_demo(_load_rig(args.rig), resolve_config(args.scene, "scene"), Path(args.out) if args.out else None,
-             matcher=args.matcher)
+             matcher=args.matcher, depth_model=args.depth_model)
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
@@ -172,10 +212,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_rectify)
 
+    p = sub.add_parser("reconstruct", help="one raw frame -> coloured point cloud and per-object measurements")
+    p.add_argument("frame")
+    p.add_argument("--calib", required=True, help="calibration file from `mirrorstereo calibrate`")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default="sgm")
+    p.add_argument("--max-disparity", type=int, default=None,
+                   help="disparity search range, px (default: from --near-mm and the calibration)")
+    p.add_argument("--near-mm", type=float, default=400.0, help="nearest depth to search, mm (default 400)")
+    p.add_argument("--depth-model", choices=["pinhole", "mirror"], default="pinhole")
+    p.add_argument("--rig", default="default", help="rig spec for --depth-model mirror (default: default)")
+    p.set_defaults(func=cmd_reconstruct)
+
     p = sub.add_parser("demo", help="the whole job on the shipped rig and scene, against the simulator's truth")
     p.add_argument("--rig", default="default")
     p.add_argument("--scene", default="default")
     p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default="sgm")
+    p.add_argument("--depth-model", choices=["pinhole", "mirror"], default="pinhole")
     p.add_argument("--out", default=None, help="folder for the outputs (default: print only)")
     p.set_defaults(func=cmd_demo)
 

@@ -42,3 +42,23 @@ def calibrated(name: str, train: int = 20, held_out: int = 6):
 @pytest.fixture(params=RIGS)
 def rig_name(request):
     return request.param
+
+
+@functools.lru_cache(maxsize=None)
+def calibrated_chain(name: str):
+    """(rig, calib, left pose, rectification maps, RemapRectifier) of a calibrated shipped rig, once.
+
+    The pose (X_left = R X_world + t) comes from the training boards' true corners and serves only to
+    carry the simulator's truth into the left camera frame.
+    """
+    from mirrorstereo.calib.accuracy import left_camera_pose
+    from mirrorstereo.rectify import rectification_maps
+    from mirrorstereo.runtime.remap import RemapRectifier
+    from mirrorstereo.sim.board import BoardSpec
+
+    rig, calib, _, train, _ = calibrated(name)
+    board = BoardSpec()
+    pose = left_camera_pose(calib, [f.image for f, _ in train], [c for _, c in train], board.corners,
+                            board.square_mm)
+    maps = rectification_maps(calib)
+    return rig, calib, pose, maps, RemapRectifier(*maps, frame_size=calib.frame_size)

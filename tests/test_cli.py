@@ -1,9 +1,9 @@
 """The mirrorstereo command end to end: outputs on success, one line and exit code 2 on bad input."""
 
 import re
+from pathlib import Path
 
 import numpy as np
-import pytest
 
 from mirrorstereo.cli import main
 from mirrorstereo.io import read_image, write_image
@@ -63,7 +63,8 @@ def test_calibrate_errors(tmp_path, capsys):
     out_file = tmp_path / "rig-calib.yaml"
     code, _, err = run(capsys, "calibrate", blank, blank, blank, "--board", "9x6", "--square-mm", "16",
                        "--out", out_file)
-    assert code == 2 and "only 0 of 3 frames" in _one_error_line(err) and not out_file.exists()
+    line = _one_error_line(err)
+    assert code == 2 and "only 0 of 3 frames" in line and str(blank) in line and not out_file.exists()
     code, _, err = run(capsys, "calibrate", truncated, "--board", "9x6", "--square-mm", "16", "--out", out_file)
     assert code == 2 and str(truncated) in _one_error_line(err) and not out_file.exists()
     code, _, err = run(capsys, "calibrate", tmp_path / "missing.png", "--board", "9x6", "--square-mm", "16",
@@ -98,3 +99,54 @@ def test_rectify_errors(tmp_path, capsys):
     write_image(tmp_path / "frame.png", np.zeros((480, 640, 3), np.uint8))
     code, _, err = run(capsys, "rectify", tmp_path / "frame.png", "--calib", good, "--out", file_as_dir)
     assert code == 2 and "afile" in _one_error_line(err)
+
+
+def test_bad_rig_file_is_one_line(tmp_path, capsys):
+    rig = tmp_path / "rig.yaml"
+    rig.write_text((Path(__file__).parents[1] / "configs" / "rig" / "default.yaml").read_text()
+                   .replace("radius_mm: 1000.0", "radius_mm: -1.0", 1))
+    code, _, err = run(capsys, "render", "--rig", rig, "--out", tmp_path / "out")
+    line = _one_error_line(err)
+    assert code == 2 and str(rig) in line and "radius_mm" in line and not (tmp_path / "out").exists()
+
+
+def test_reconstruct_writes_every_output(tmp_path, capsys):
+    from mirrorstereo.config import resolve_config
+    from mirrorstereo.io.formats import read_pfm, read_ply
+    from mirrorstereo.sim.render import render
+    from mirrorstereo.sim.scene import load_scene
+
+    rig, calib, _, _, _ = calibrated("default")
+    capsys.readouterr()
+    save_calibration(tmp_path / "rig-calib.yaml", calib)
+    write_image(tmp_path / "frame.png", render(rig, load_scene(resolve_config("default", "scene"))).image)
+    out = tmp_path / "out"
+    code, stdout, err = run(capsys, "reconstruct", tmp_path / "frame.png", "--calib", tmp_path / "rig-calib.yaml",
+                            "--out", out)
+    assert code == 0, err
+    import json
+    report = json.loads((out / "report.json").read_text())
+    assert len(report["objects"]) == 3  # the default scene's sphere, box and cylinder
+    assert {"match", "rectify"} <= set(report["timings_s"])
+    points, colours = read_ply(out / "cloud.ply")
+    assert len(points) == report["points"] > 1000 and colours.dtype == np.uint8
+    w, h = calib.rectified_size
+    assert read_pfm(out / "disparity.pfm").shape == (h, w)
+    for name in ("disparity.png", "disparity_preview.png", "depth_preview.png", "cloud_views.png", "object_1.ply"):
+        assert (out / name).is_file()
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no staging left behind
+
+
+def test_reconstruct_bad_input(tmp_path, capsys):
+    _, calib, _, _, _ = calibrated("planar")
+    capsys.readouterr()
+    save_calibration(tmp_path / "rig-calib.yaml", calib)
+    write_image(tmp_path / "small.png", np.zeros((100, 120, 3), np.uint8))
+    code, _, err = run(capsys, "reconstruct", tmp_path / "small.png", "--calib", tmp_path / "rig-calib.yaml",
+                       "--out", tmp_path / "out")
+    assert code == 2 and "120x100 px but the calibration" in _one_error_line(err)
+    assert not (tmp_path / "out").exists()
+    write_image(tmp_path / "black.png", np.zeros((480, 640, 3), np.uint8))
+    code, stdout, err = run(capsys, "reconstruct", tmp_path / "black.png", "--calib", tmp_path / "rig-calib.yaml",
+                            "--out", tmp_path / "out")
+    assert code == 0 and "warning:" in stdout  # an all-black frame: an empty cloud and a warning, no crash

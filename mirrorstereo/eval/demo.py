@@ -77,11 +77,34 @@ def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 
     return SimulatedCalibration(calib, pose, path)
 
 
-def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: str = "sgm", log=print) -> dict:
-    """Render the scene, calibrate (cached), rectify, match and compare with the truth; returns figures."""
+def true_measurements(rig: RigSpec, scene, sim_calib: SimulatedCalibration, maps) -> list:
+    """The same measurements applied to the simulator's truth: true points and object ids, and the true
+    background behind each object (the scene rendered again without its objects)."""
+    from dataclasses import replace
+
+    from mirrorstereo.eval.truth import rectified_truth
+    from mirrorstereo.recon import measure_objects
+    from mirrorstereo.sim.render import render
+
+    calib = sim_calib.calib
+    frame = render(rig, scene)
+    truth = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], sim_calib.pose)
+    background_scene = replace(scene, objects=tuple(o for o in scene.objects if o.background))
+    behind = None
+    if background_scene.objects:
+        empty = render(rig, background_scene)
+        behind = rectified_truth(empty.points_mm, empty.object_id, calib, maps[0], sim_calib.pose).depth_mm
+    P = calib.left.P_rect
+    return list(measure_objects(truth.points_mm, truth.object_id.astype(np.int32), (P[0, 0], P[1, 1]), behind))
+
+
+def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: str = "sgm",
+             depth_model: str = "pinhole", log=print) -> dict:
+    """Render the scene, calibrate (cached), reconstruct, and put the measurements beside the truth."""
     from mirrorstereo.eval.metrics import bad, density, epe
     from mirrorstereo.eval.truth import rectified_truth
-    from mirrorstereo.match import MatcherConfig, match
+    from mirrorstereo.match import MatcherConfig
+    from mirrorstereo.recon import max_disparity_px, reconstruct_frame
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.runtime.remap import RemapRectifier
     from mirrorstereo.sim.render import RenderOptions, render
@@ -94,27 +117,44 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
     frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0, seed=7))
     log(f"render: scene {scene.name!r} through rig {rig.name!r} ({time.perf_counter() - t0:.2f} s)")
     maps = rectification_maps(calib)
-    t0 = time.perf_counter()
-    left, right = RemapRectifier(*maps, frame_size=calib.frame_size)(frame.image)
-    log(f"rectify: {calib.rectified_size[0]}x{calib.rectified_size[1]} per view ({1e3 * (time.perf_counter() - t0):.1f} ms)")
+    rectifier = RemapRectifier(*maps, frame_size=calib.frame_size)
+    near = rig.working_range_mm[0] + rig.edge_distance_mm
+    config = MatcherConfig(name=matcher, max_disparity_px=max_disparity_px(calib, near))
+    result = reconstruct_frame(frame.image, calib, config, rectifier, rig=rig, depth_model=depth_model)
+    for stage, seconds in result.timings_s.items():
+        log(f"{stage}: {1e3 * seconds:.1f} ms")
     truth = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], sim_calib.pose)
-    max_disparity = int(np.ceil(np.nanmax(truth.disparity_px) / 16.0 + 0.25) * 16)
-    t0 = time.perf_counter()
-    disparity = match(left, right, MatcherConfig(name=matcher, max_disparity_px=max_disparity))
-    log(f"match: {matcher}, 0..{max_disparity} px ({1e3 * (time.perf_counter() - t0):.0f} ms)")
-    has_truth = np.isfinite(truth.disparity_px)
+    d = result.disparity
     figures = {
-        "epe_px": epe(disparity.disparity_px, truth.disparity_px, disparity.valid),
-        "bad2_valid_pct": bad(disparity.disparity_px, truth.disparity_px, disparity.valid, 2.0, holes="skip"),
-        "density_pct": density(disparity.valid, has_truth),
+        "epe_px": epe(d.disparity_px, truth.disparity_px, d.valid),
+        "bad2_valid_pct": bad(d.disparity_px, truth.disparity_px, d.valid, 2.0, holes="skip"),
+        "density_pct": density(d.valid, np.isfinite(truth.disparity_px)),
     }
     log(f"disparity vs truth: EPE {figures['epe_px']:.2f} px, bad-2 {figures['bad2_valid_pct']:.1f} % "
         f"(valid pixels), density {figures['density_pct']:.1f} %")
+    true_objects = {o.label: o for o in true_measurements(rig, scene, sim_calib, maps)}
+    rows = []
+    log(f"{'object':>6} {'distance mm':>18} {'area mm2':>20} {'volume mm3':>24}   (measured / truth)")
+    for obj in result.objects:
+        # the segment's label k is matched to the true object it overlaps most
+        ids, counts = np.unique(truth.object_id[result.labels == obj.label], return_counts=True)
+        keep = ids > 0
+        true = true_objects.get(int(ids[keep][np.argmax(counts[keep])])) if keep.any() else None
+        rows.append((obj, true))
+        if true is None:
+            log(f"{obj.label:>6} {obj.distance_mm:>9.1f} / {'-':>7} {obj.area_mm2:>10.0f} / {'-':>8}")
+            continue
+        log(f"{obj.label:>6} {obj.distance_mm:>9.1f} / {true.distance_mm:<7.1f} {obj.area_mm2:>10.0f} / "
+            f"{true.area_mm2:<8.0f} {obj.volume_mm3:>12.0f} / {true.volume_mm3:<10.0f}")
+    figures["objects"] = [{"label": o.label, "distance_mm": o.distance_mm, "area_mm2": o.area_mm2,
+                           "volume_mm3": o.volume_mm3,
+                           "true": None if t is None else {"distance_mm": t.distance_mm, "area_mm2": t.area_mm2,
+                                                           "volume_mm3": t.volume_mm3}} for o, t in rows]
     if out is not None:
-        from mirrorstereo.io import write_image, write_pfm
+        from mirrorstereo.io import write_image
+        from mirrorstereo.recon.report import write_reconstruction
 
         write_image(out / "frame.png", frame.image)
-        write_image(out / "rectified.png", np.hstack([left, right]))
-        write_pfm(out / "disparity.pfm", np.where(disparity.valid, disparity.disparity_px, np.inf).astype(np.float32))
-        log(f"wrote {out}")
+        written = write_reconstruction(result, out, calib.disparity_offset_px, {"truth": figures})
+        log(f"wrote {len(written) + 1} files to {out}")
     return figures

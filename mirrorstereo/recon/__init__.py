@@ -1,1 +1,34 @@
-"""mirrorstereo.recon"""
+"""Reconstruction: disparity -> depth (calibrated pinhole or the paper's mirror formula) -> coloured point
+cloud, per-object measurements, and :func:`reconstruct_frame`, the whole chain for one raw frame."""
+
+from mirrorstereo.recon.cloud import (
+    DEPTH_MODELS,
+    DepthModel,
+    PointCloud,
+    depth_from_disparity,
+    max_disparity_px,
+    mirror_focal_mm,
+    point_cloud,
+    points_from_depth,
+    sensor_pitch_mm,
+)
+from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects, triangle_areas
+from mirrorstereo.recon.pipeline import Reconstruction, reconstruct_frame
+
+__all__ = [
+    "DEPTH_MODELS",
+    "DepthModel",
+    "MeasureConfig",
+    "ObjectMeasurement",
+    "PointCloud",
+    "Reconstruction",
+    "depth_from_disparity",
+    "max_disparity_px",
+    "measure_objects",
+    "mirror_focal_mm",
+    "point_cloud",
+    "points_from_depth",
+    "reconstruct_frame",
+    "sensor_pitch_mm",
+    "triangle_areas",
+]

@@ -1,7 +1,6 @@
 """Ray tracer physics: the law of reflection per ray, the exact planar virtual camera, where a point
 lands through a convex mirror, and ground truth that lies on the surfaces."""
 
-import math
 
 import numpy as np
 import pytest

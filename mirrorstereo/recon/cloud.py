@@ -1,0 +1,195 @@
+"""Disparity -> depth -> 3D points in the rectified left camera frame, and coloured point clouds.
+
+Two depth models, both from :mod:`mirrorstereo.rig.depth` (the only place a depth formula lives):
+
+* ``pinhole``: the calibrated rectified pair, Z = f B / (d_matched + offset), with f = ``calib.focal_px``,
+  B = ``calib.baseline_mm`` and offset = ``calib.disparity_offset_px`` (what ``Q`` encodes).
+* ``mirror``: the seed paper's mirror-rig formula with k = ``rig.edge_distance_mm``, F the mirrors' focal
+  length, λ = ``rig.camera.focal_mm`` and δX = ``calib.baseline_mm``. Its d is a disparity *on the sensor*,
+  mm. A rectified view is a virtual camera whose focal length ``calib.focal_px`` stands for the lens's
+  λ, so one rectified pixel spans λ / f_px mm of that virtual sensor (not the real sensor's pixel pitch:
+  rectification rescales the image); d_mm = (d_matched + offset) λ / f_px. With this scale the
+  formula's small-disparity term is k F / (2 (k + F)(k + 2F)) times the pinhole's λ δX / d, so on the
+  default rig it is far from the calibrated depth: the formula is kept for comparison, not as the default.
+
+Points: X = (u - cx) Z / fx, Y = (v - cy) Z / fy, Z (rectified left camera frame, mm; u, v pixel centres
+at integer coordinates; fx, fy, cx, cy from the left view's ``P_rect``).
+
+Example:
+    >>> import numpy as np
+    >>> from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
+    >>> P = np.array([[500.0, 0, 40, 0], [0, 500.0, 30, 0], [0, 0, 1, 0]])
+    >>> P_right = P.copy(); P_right[0, 2] = 45.0; P_right[0, 3] = -500.0 * 80  # offset 5 px, B 80 mm
+    >>> view = lambda m, P: ViewCalibration(m, np.eye(3), np.zeros(5), np.eye(3), P)
+    >>> calib = RigCalibration((100, 80), (80, 60), view(1, P), view(0, P_right), np.eye(3),
+    ...                        np.array([-80.0, 0, 0]), np.eye(4))
+    >>> depth = depth_from_disparity(np.full((60, 80), 15.0, np.float32), np.ones((60, 80), bool), calib)
+    >>> float(depth[0, 0])  # 500 * 80 / (15 + 5)
+    2000.0
+    >>> points_from_depth(depth, calib)[30, 50].tolist()  # (50 - 40) * 2000 / 500
+    [40.0, 0.0, 2000.0]
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from mirrorstereo.check import ConfigError, InputError, ValueRangeError, check_positive, check_shape
+from mirrorstereo.rig.calibration import RigCalibration
+from mirrorstereo.rig.depth import depth_mirror, depth_pinhole, disparity_pinhole
+from mirrorstereo.rig.spec import RigSpec
+
+DepthModel = Literal["pinhole", "mirror"]
+DEPTH_MODELS = ("pinhole", "mirror")
+
+
+def max_disparity_px(calib: RigCalibration, near_mm: float, multiple: int = 16) -> int:
+    """Largest matched disparity a point ``near_mm`` from the left camera shows, rounded up to ``multiple``.
+
+    f B / near - offset (px), rounded up so that SGBM's numDisparities (a multiple of 16) wastes nothing.
+
+    Example:
+        >>> from types import SimpleNamespace
+        >>> max_disparity_px(SimpleNamespace(focal_px=534.4, baseline_mm=82.0, disparity_offset_px=29.0), 400.0)
+        96
+    """
+    check_positive(near_mm, "near_mm")
+    true_px = float(disparity_pinhole(np.array(near_mm), calib.focal_px, calib.baseline_mm))
+    needed = true_px - calib.disparity_offset_px
+    if not needed > 0:
+        # beyond f B / offset even the nearest point has a matched disparity <= 0
+        raise ValueRangeError(f"near_mm: expected a depth below f B / offset = "
+                              f"{calib.focal_px * calib.baseline_mm / calib.disparity_offset_px:.0f} mm, got {near_mm}")
+    return int(multiple * math.ceil(needed / multiple))
+
+
+def sensor_pitch_mm(calib: RigCalibration, rig: RigSpec) -> float:
+    """Width of one rectified pixel on the virtual sensor whose focal length is the lens's λ, mm/px."""
+    return rig.camera.focal_mm / calib.focal_px
+
+
+def mirror_focal_mm(rig: RigSpec) -> float:
+    """F of the rig's mirrors, mm (the formula assumes two equal mirrors).
+
+    Raises:
+        ConfigError: a planar mirror (F infinite: the formula carries no depth) or unequal mirrors.
+    """
+    focal = [m.focal_mm for m in rig.mirrors]
+    if not all(math.isfinite(f) for f in focal):
+        raise ConfigError(f"rig {rig.name!r}: the mirror formula needs convex mirrors, got a planar one")
+    if not math.isclose(focal[0], focal[1], rel_tol=1e-6):
+        raise ConfigError(f"rig {rig.name!r}: the mirror formula needs two equal mirrors, got F = {focal}")
+    return focal[0]
+
+
+def depth_from_disparity(disparity_px: np.ndarray, valid: np.ndarray, calib: RigCalibration,
+                         model: DepthModel = "pinhole", rig: RigSpec | None = None) -> np.ndarray:
+    """Depth of every valid pixel of the rectified left view.
+
+    Args:
+        disparity_px: (H, W) float matched disparity, px (the matcher's: true = matched + offset).
+        valid: (H, W) bool.
+        calib: the rectified pair (f, B, offset).
+        model: ``pinhole`` or ``mirror`` (see the module docstring).
+        rig: the physical rig; required by ``mirror`` (k, F, λ).
+
+    Returns:
+        (H, W) float32 Z in the rectified left camera frame, mm; NaN where invalid or where the true
+        disparity is not positive.
+
+    Raises:
+        ShapeError: shapes differ. ConfigError: unknown model, or ``mirror`` without a (convex) rig.
+    """
+    check_shape(disparity_px, ("H", "W"), "disparity_px")
+    check_shape(valid, disparity_px.shape, "valid")
+    true_px = np.where(valid, np.asarray(disparity_px, np.float64) + calib.disparity_offset_px, np.nan)
+    if model == "pinhole":
+        depth = depth_pinhole(true_px, calib.focal_px, calib.baseline_mm)
+    elif model == "mirror":
+        if rig is None:
+            raise ConfigError("depth model 'mirror' needs the rig spec (k, F, lens focal length)")
+        d_mm = true_px * sensor_pitch_mm(calib, rig)
+        with np.errstate(invalid="ignore"):
+            d_mm = np.where(d_mm > 0, d_mm, np.nan)  # the formula's own NaN for d <= 0
+        depth = depth_mirror(d_mm, rig.edge_distance_mm, mirror_focal_mm(rig), rig.camera.focal_mm,
+                             calib.baseline_mm)
+    else:
+        raise ConfigError(f"depth model: expected one of {DEPTH_MODELS}, got {model!r}")
+    return depth.astype(np.float32)
+
+
+def points_from_depth(depth_mm: np.ndarray, calib: RigCalibration) -> np.ndarray:
+    """(H, W, 3) float32 points (X, Y, Z) of a depth map, rectified left camera frame, mm; NaN where Z is.
+
+    Args:
+        depth_mm: (H, W) float Z, mm, NaN where unknown.
+        calib: gives fx, fy, cx, cy of the rectified left view (``left.P_rect``).
+    """
+    check_shape(depth_mm, ("H", "W"), "depth_mm")
+    P = calib.left.P_rect
+    fx, fy, cx, cy = P[0, 0], P[1, 1], P[0, 2], P[1, 2]
+    height, width = depth_mm.shape
+    u = (np.arange(width, dtype=np.float64) - cx) / fx
+    v = (np.arange(height, dtype=np.float64) - cy) / fy
+    z = np.asarray(depth_mm, np.float64)
+    return np.stack([u[None, :] * z, v[:, None] * z, z], axis=-1).astype(np.float32)
+
+
+@dataclass(frozen=True, eq=False)
+class PointCloud:
+    """Coloured 3D points of the rectified left view.
+
+    Attributes:
+        points_mm: (N, 3) float32 (X, Y, Z), rectified left camera frame, mm.
+        colors_bgr: (N, 3) uint8 BGR from the rectified left view.
+        pixel: (N, 2) int32 (u, v) = (column, row) of each point in the rectified left view.
+        label: (N,) int32 object label of each point (0 background, 1.. objects), or None.
+    """
+
+    points_mm: np.ndarray
+    colors_bgr: np.ndarray
+    pixel: np.ndarray
+    label: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.points_mm)
+        for name, shape, dtype in (("points_mm", (n, 3), np.float32), ("colors_bgr", (n, 3), np.uint8),
+                                   ("pixel", (n, 2), np.int32)):
+            value = getattr(self, name)
+            check_shape(value, shape, name)
+            if value.dtype != dtype:
+                raise InputError(f"{name}: expected dtype {np.dtype(dtype)}, got {value.dtype}")
+        if self.label is not None:
+            check_shape(self.label, (n,), "label")
+
+    def __len__(self) -> int:
+        return len(self.points_mm)
+
+
+def point_cloud(points_mm: np.ndarray, left_bgr: np.ndarray, labels: np.ndarray | None = None,
+                mask: np.ndarray | None = None) -> PointCloud:
+    """The finite points of a (H, W, 3) point map, coloured from the left view, in row-major pixel order.
+
+    Args:
+        points_mm: (H, W, 3) float points, NaN where none (:func:`points_from_depth`).
+        left_bgr: (H, W, 3) uint8 BGR rectified left view.
+        labels: optional (H, W) int labels carried to each point.
+        mask: optional (H, W) bool, further restricts the points (e.g. objects only: ``labels > 0``).
+    """
+    check_shape(points_mm, ("H", "W", 3), "points_mm")
+    check_shape(left_bgr, points_mm.shape, "left_bgr")
+    keep = np.all(np.isfinite(points_mm), axis=-1)
+    if mask is not None:
+        check_shape(mask, points_mm.shape[:2], "mask")
+        keep &= mask
+    rows, cols = np.nonzero(keep)
+    label = None
+    if labels is not None:
+        check_shape(labels, points_mm.shape[:2], "labels")
+        label = labels[rows, cols].astype(np.int32)
+    return PointCloud(points_mm[rows, cols].astype(np.float32), left_bgr[rows, cols].astype(np.uint8),
+                      np.stack([cols, rows], axis=1).astype(np.int32), label)

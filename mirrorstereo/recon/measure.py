@@ -1,0 +1,209 @@
+"""Per-object measurements from a point map and a label image: distance, visible area, volume, box.
+
+* **distance**: |centroid| of the object's points, i.e. the distance of their mean from the rectified left
+  camera's centre, mm.
+* **visible surface area**: the depth map triangulated, two triangles per 2x2 pixel block whose four
+  pixels all belong to the object and have a depth, unless the block spans a depth jump: a depth step
+  along one of the block's edges larger than a surface inclined ``max_slope_deg`` to the image plane
+  makes over one pixel (tan(max_slope_deg) Z / f) is, in a depth map, a jump between surfaces (or a
+  surface too oblique to measure), and its block carries no area. The test uses depth steps, not the
+  triangles' normals: on matched (noisy) or resampled surfaces the normals of single triangles scatter.
+  Blocks without four depths (matcher holes) are made up for: the area of the good blocks is scaled by
+  (blocks in the footprint) / (blocks with four depths).
+* **volume**, closed against the background: (Z_bg - Z) integrated over the object's footprint, each
+  pixel with its area at the object's depth, (Z / fx)(Z / fy): sum (Z_bg - Z) Z^2 / (fx fy), Z_bg the
+  supporting background surface behind the pixel. It is the visible surface extruded along the lines of
+  sight to the wall, each pixel with its footprint at the object (a prism, not the widening pyramid, which would add
+  the perspective flare of the hidden space behind the object). For a box standing against the wall,
+  face on, it is exactly the box's volume; for an object in front of the wall, the object plus the free
+  space it hides. The convex hull of the visible points was the alternative: it sees only the front of
+  an object (about half a sphere), and one stray point or the matching noise inflates it, so it is not
+  used. Footprint pixels without depth take the mean of the others.
+* **3D box**: axis-aligned in the rectified left camera frame, from the ``box_quantile`` and
+  ``1 - box_quantile`` quantiles of the points (a few stray points at an object's rim do not stretch it).
+
+Example:
+    >>> import numpy as np
+    >>> v, u = np.mgrid[0:40, 0:50].astype(np.float64)
+    >>> depth = np.full((40, 50), 1000.0)                     # a wall 1000 mm away ...
+    >>> depth[10:30, 10:30] = 900.0                           # ... a 20 x 20 px plate 100 mm in front
+    >>> f = 500.0
+    >>> points = np.stack([(u - 25) * depth / f, (v - 20) * depth / f, depth], -1)
+    >>> labels = np.zeros((40, 50), np.int32); labels[10:30, 10:30] = 1
+    >>> (m,) = measure_objects(points, labels, (f, f), np.full((40, 50), 1000.0))
+    >>> round(m.area_mm2), round(19 * 1.8 * 19 * 1.8)      # 19 x 19 blocks of 1.8 mm pixels
+    (1170, 1170)
+    >>> round(m.volume_mm3 / 1e3), round(20 * 1.8 * 20 * 1.8 * 100 / 1e3)  # a 36 x 36 x 100 mm prism
+    (130, 130)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mirrorstereo.check import ValueRangeError, check_shape
+
+
+@dataclass(frozen=True)
+class MeasureConfig:
+    """Settings of :func:`measure_objects`.
+
+    Attributes:
+        max_slope_deg: surfaces inclined more than this to the image plane (along a pixel row or column)
+            count as depth jumps and carry no area, degrees in (0, 90).
+        box_quantile: the 3D box spans these quantiles of the points on each axis, in [0, 0.5).
+        min_points: objects with fewer points with a depth get NaN measurements.
+    """
+
+    max_slope_deg: float = 80.0
+    box_quantile: float = 0.005
+    min_points: int = 10
+
+    def __post_init__(self) -> None:
+        if not 0 < self.max_slope_deg < 90:
+            raise ValueError(f"max_slope_deg: expected a value in (0, 90), got {self.max_slope_deg}")
+        if not 0 <= self.box_quantile < 0.5:
+            raise ValueError(f"box_quantile: expected a value in [0, 0.5), got {self.box_quantile}")
+        if isinstance(self.min_points, bool) or not isinstance(self.min_points, int) or self.min_points < 1:
+            raise ValueError(f"min_points: expected an integer >= 1, got {self.min_points!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectMeasurement:
+    """One object's measurements, rectified left camera frame, mm.
+
+    Attributes:
+        label: the object's label in the label image (1..N).
+        pixel_count: pixels of its footprint.
+        point_count: footprint pixels with a depth.
+        centroid_mm: (3,) float64 mean of its points, mm.
+        distance_mm: |centroid_mm|, mm.
+        area_mm2: visible surface area, mm^2 (hole-compensated, see the module docstring).
+        volume_mm3: volume closed against the background (see the module docstring), mm^3; NaN without a
+            background.
+        box_min_mm, box_max_mm: (3,) float64 corners of its axis-aligned 3D box, mm.
+    """
+
+    label: int
+    pixel_count: int
+    point_count: int
+    centroid_mm: np.ndarray
+    distance_mm: float
+    area_mm2: float
+    volume_mm3: float
+    box_min_mm: np.ndarray
+    box_max_mm: np.ndarray
+
+    @property
+    def box_size_mm(self) -> np.ndarray:
+        """(3,) extent of the 3D box along X, Y, Z, mm."""
+        return self.box_max_mm - self.box_min_mm
+
+
+def triangle_areas(points_mm: np.ndarray, focal_px: tuple[float, float], max_slope_deg: float = 80.0) -> np.ndarray:
+    """(H - 1, W - 1) float64 area of the two triangles of each 2x2 pixel block, mm^2; NaN where a corner
+    has no point or the block spans a depth jump (see the module docstring).
+
+    Args:
+        points_mm: (H, W, 3) float points, NaN where none.
+        focal_px: (fx, fy) of the view, px: a pixel step spans Z / fx (along a row), Z / fy (a column).
+        max_slope_deg: steepest surface that still counts, degrees.
+    """
+    check_shape(points_mm, ("H", "W", 3), "points_mm")
+    fx, fy = focal_px
+    p = np.asarray(points_mm, np.float64)
+    p00, p01, p10, p11 = p[:-1, :-1], p[:-1, 1:], p[1:, :-1], p[1:, 1:]  # p[row][col]
+    # triangles (p00, p10, p11) and (p00, p11, p01)
+    area = 0.5 * (np.linalg.norm(np.cross(p10 - p00, p11 - p00), axis=-1)
+                  + np.linalg.norm(np.cross(p11 - p00, p01 - p00), axis=-1))
+    z00, z01, z10, z11 = p00[..., 2], p01[..., 2], p10[..., 2], p11[..., 2]
+    tan_max = math.tan(math.radians(max_slope_deg))
+    with np.errstate(invalid="ignore"):
+        # the depth step along each edge of the block against what a surface at max_slope_deg makes
+        # over one pixel: the depth difference alone, not the (noisy) triangle normals, decides
+        near = np.minimum(np.minimum(z00, z01), np.minimum(z10, z11))
+        along_row = np.maximum(np.abs(z01 - z00), np.abs(z11 - z10)) > tan_max * near / fx
+        along_column = np.maximum(np.abs(z10 - z00), np.abs(z11 - z01)) > tan_max * near / fy
+    area[along_row | along_column] = np.nan
+    return area
+
+
+def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[float, float],
+                    background_depth_mm: np.ndarray | None = None,
+                    config: MeasureConfig = MeasureConfig()) -> tuple[ObjectMeasurement, ...]:
+    """Measure every object (label > 0) of a label image.
+
+    Args:
+        points_mm: (H, W, 3) float points (rectified left camera frame), NaN where no depth.
+        labels: (H, W) int: objects 1..N, 0 background, negative no data.
+        focal_px: (fx, fy) of the rectified view, px.
+        background_depth_mm: (H, W) float depth of the supporting background surface behind each pixel
+            (e.g. the fitted background surface through the same depth model), mm; None: volumes are NaN.
+        config: see :class:`MeasureConfig`.
+
+    Returns:
+        One :class:`ObjectMeasurement` per label present, in ascending label order.
+    """
+    check_shape(points_mm, ("H", "W", 3), "points_mm")
+    check_shape(labels, points_mm.shape[:2], "labels")
+    fx, fy = (float(f) for f in focal_px)
+    if not (fx > 0 and fy > 0):
+        raise ValueRangeError(f"focal_px: expected two positive focal lengths, got {focal_px}")
+    if background_depth_mm is not None:
+        check_shape(background_depth_mm, labels.shape, "background_depth_mm")
+    ids = np.unique(labels[labels > 0])
+    if ids.size == 0:
+        return ()
+    n = int(ids.max()) + 1
+    lab = np.where(labels > 0, labels, 0).astype(np.int64)
+    has_point = np.all(np.isfinite(points_mm), axis=-1)
+
+    # per-label sums by bincount: one pass over the image for every object at once
+    pixels = np.bincount(lab.ravel(), minlength=n)
+    counted = np.where(has_point, lab, 0).ravel()
+    points = np.nan_to_num(np.asarray(points_mm, np.float64)).reshape(-1, 3)
+    count = np.bincount(counted, minlength=n)
+    sums = np.stack([np.bincount(counted, points[:, i], minlength=n) for i in range(3)], axis=1)
+
+    area = triangle_areas(points_mm, (fx, fy), config.max_slope_deg)
+    block = lab[:-1, :-1]
+    same = (block == lab[:-1, 1:]) & (block == lab[1:, :-1]) & (block == lab[1:, 1:]) & (block > 0)
+    four = same & has_point[:-1, :-1] & has_point[:-1, 1:] & has_point[1:, :-1] & has_point[1:, 1:]
+    blocks = np.bincount(block[same], minlength=n)
+    blocks_four = np.bincount(block[four], minlength=n)
+    good = four & np.isfinite(area)
+    area_sum = np.bincount(block[good], area[good], minlength=n)
+
+    volume_sum = np.full(n, np.nan)
+    volume_count = np.zeros(n)
+    if background_depth_mm is not None:
+        z = np.asarray(points_mm[..., 2], np.float64)
+        z_bg = np.asarray(background_depth_mm, np.float64)
+        usable = has_point & np.isfinite(z_bg) & (lab > 0)
+        with np.errstate(invalid="ignore"):
+            slice_mm3 = np.maximum(z_bg - z, 0.0) * z * z / (fx * fy)
+        volume_sum = np.bincount(lab[usable], slice_mm3[usable], minlength=n)
+        volume_count = np.bincount(lab[usable], minlength=n)
+
+    out = []
+    q = config.box_quantile
+    for label in ids:  # a loop over objects, not pixels
+        c = int(count[label])
+        nan3 = np.full(3, np.nan)
+        if c < config.min_points:
+            out.append(ObjectMeasurement(int(label), int(pixels[label]), c, nan3, math.nan, math.nan, math.nan,
+                                         nan3, nan3.copy()))
+            continue
+        centroid = sums[label] / c
+        own = points_mm[(lab == label) & has_point].astype(np.float64)
+        box_min, box_max = np.quantile(own, q, axis=0), np.quantile(own, 1 - q, axis=0)
+        area_mm2 = (float(area_sum[label] * blocks[label] / blocks_four[label]) if blocks_four[label]
+                    else math.nan)
+        volume = (float(volume_sum[label] / volume_count[label] * pixels[label]) if volume_count[label]
+                  else math.nan)
+        out.append(ObjectMeasurement(int(label), int(pixels[label]), c, centroid, float(np.linalg.norm(centroid)),
+                                     area_mm2, volume, box_min, box_max))
+    return tuple(out)

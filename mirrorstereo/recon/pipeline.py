@@ -1,0 +1,173 @@
+"""One raw frame to a reconstruction: rectify -> match -> segment -> depth -> point cloud -> measurements.
+
+This is the library half of ``mirrorstereo reconstruct``: the command parses its arguments, calls
+:func:`reconstruct_frame` and writes what comes back.
+
+Example:
+    >>> import warnings
+    >>> import numpy as np
+    >>> from mirrorstereo.match import MatcherConfig
+    >>> from mirrorstereo.rig.calibration import ViewCalibration
+    >>> P = np.array([[500.0, 0, 40, 0], [0, 500.0, 30, 0], [0, 0, 1, 0]])  # an ideal 80 x 60 px pair
+    >>> P_right = P.copy(); P_right[0, 3] = -500.0 * 80
+    >>> view = lambda m, P: ViewCalibration(m, np.eye(3), np.zeros(5), np.eye(3), P)
+    >>> calib = RigCalibration((80, 60), (80, 60), view(1, P), view(0, P_right), np.eye(3),
+    ...                        np.array([-80.0, 0, 0]), np.eye(4))
+    >>> as_rectified = lambda frame: (frame, frame)  # a stand-in rectifier
+    >>> black = np.zeros((60, 80, 3), np.uint8)
+    >>> with warnings.catch_warnings(record=True):  # an all-black frame: a warning, not an error
+    ...     result = reconstruct_frame(black, calib, MatcherConfig("sgm", 16), as_rectified)
+    >>> len(result.cloud), result.objects, result.warnings[0][:19]
+    (0, (), 'no valid disparity:')
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+import types
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from mirrorstereo.check import InputError, check_shape
+from mirrorstereo.match import Disparity, MatcherConfig, match
+from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
+from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects
+from mirrorstereo.rig.calibration import RigCalibration
+from mirrorstereo.rig.spec import RigSpec
+from mirrorstereo.segment import WatershedConfig, segment_objects, view_data_mask
+
+Rectifier = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True, eq=False)
+class Reconstruction:
+    """Everything :func:`reconstruct_frame` computed for one frame; (h, w) is the rectified size.
+
+    Attributes:
+        left_bgr, right_bgr: (h, w, 3) uint8 BGR rectified views.
+        disparity: the matcher's left disparity (matched convention: true = matched + offset).
+        labels: (h, w) int32: -1 no data, 0 background, 1..N objects.
+        depth_mm: (h, w) float32 Z in the rectified left camera frame, mm; NaN where no valid disparity.
+        background_depth_mm: (h, w) float32 depth of the fitted background surface, mm, or None where none
+            could be fitted.
+        cloud: every point with a depth, coloured from the left view, with its label.
+        objects: one measurement per object, in label order.
+        depth_model: ``pinhole`` or ``mirror``.
+        timings_s: seconds per stage (rectify, match, segment, depth, measure), read-only.
+        warnings: messages about the result (also issued through :func:`warnings.warn`).
+    """
+
+    left_bgr: np.ndarray
+    right_bgr: np.ndarray
+    disparity: Disparity
+    labels: np.ndarray
+    depth_mm: np.ndarray
+    background_depth_mm: np.ndarray | None
+    cloud: PointCloud
+    objects: tuple[ObjectMeasurement, ...]
+    depth_model: DepthModel
+    timings_s: Mapping[str, float]
+    warnings: tuple[str, ...] = ()
+
+
+@functools.lru_cache(maxsize=2)
+def _default_rectifier(calib: RigCalibration):
+    # the maps come from the torch model (evaluated once per calibration); imported here so that
+    # recon itself needs no torch when a rectifier is given
+    from mirrorstereo.rectify import rectification_maps
+    from mirrorstereo.runtime.remap import RemapRectifier
+
+    return RemapRectifier(*rectification_maps(calib), frame_size=calib.frame_size)
+
+
+def _check_frame(frame_bgr: np.ndarray, calib: RigCalibration, name: str) -> None:
+    if not isinstance(frame_bgr, np.ndarray):
+        raise InputError(f"{name}: expected a numpy array, got {type(frame_bgr).__name__}")
+    w, h = calib.frame_size
+    check_shape(frame_bgr, (h, w, 3), f"{name} (the calibration's frame size)")
+    if frame_bgr.dtype != np.uint8:
+        raise InputError(f"{name}: expected dtype uint8, got {frame_bgr.dtype}")
+
+
+def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: MatcherConfig,
+                      rectifier: Rectifier | None = None, rig: RigSpec | None = None, *,
+                      depth_model: DepthModel = "pinhole", segmentation: WatershedConfig = WatershedConfig(),
+                      measure: MeasureConfig = MeasureConfig(),
+                      background_frame_bgr: np.ndarray | None = None) -> Reconstruction:
+    """Reconstruct one raw frame of the rig.
+
+    Args:
+        frame_bgr: (H, W, 3) uint8 BGR raw camera frame, (W, H) = ``calib.frame_size``.
+        calib: the rig's calibration.
+        matcher: matcher settings (``max_disparity_px``: e.g. :func:`~mirrorstereo.recon.max_disparity_px`).
+        rectifier: callable raw frame -> (left, right) rectified uint8 views, e.g. a
+            :class:`~mirrorstereo.runtime.remap.RemapRectifier` (its ``valid_masks`` then bound the views'
+            data); None builds one from ``calib`` (needs torch, once per calibration).
+        rig: the physical rig; needed by ``depth_model="mirror"``.
+        depth_model: ``pinhole`` (calibrated, the default) or ``mirror`` (the paper's formula).
+        segmentation: watershed settings.
+        measure: measurement settings.
+        background_frame_bgr: optional raw frame of the empty rig (same size), which helps segmentation.
+
+    Returns:
+        :class:`Reconstruction`. A frame without any valid disparity (all black, textureless) gives an
+        empty cloud, no objects and a warning, not an error.
+
+    Raises:
+        ShapeError: the frame's size differs from the calibration's. InputError: not uint8.
+        ConfigError: ``mirror`` without a convex rig.
+    """
+    _check_frame(frame_bgr, calib, "frame_bgr")
+    if background_frame_bgr is not None:
+        _check_frame(background_frame_bgr, calib, "background_frame_bgr")
+    timings: dict[str, float] = {}
+    messages: list[str] = []
+    clock = time.perf_counter()
+
+    def lap(stage: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        timings[stage] = now - clock
+        clock = now
+
+    rectifier = _default_rectifier(calib) if rectifier is None else rectifier
+    left, right = rectifier(frame_bgr)
+    background_left = None if background_frame_bgr is None else rectifier(background_frame_bgr)[0]
+    data = view_data_mask(left)
+    if hasattr(rectifier, "valid_masks"):
+        data &= rectifier.valid_masks()[0]
+    lap("rectify")
+
+    disparity = match(left, right, matcher)
+    lap("match")
+
+    seg = segment_objects(left, disparity, segmentation, data_mask=data, background_bgr=background_left)
+    lap("segment")
+
+    valid = disparity.valid & data
+    depth = depth_from_disparity(disparity.disparity_px, valid, calib, depth_model, rig)
+    background_depth = None
+    if seg.background is not None:
+        surface = seg.background.evaluate(depth.shape)
+        background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
+    points = points_from_depth(depth, calib)
+    cloud = point_cloud(points, left, seg.labels)
+    lap("depth")
+
+    P = calib.left.P_rect
+    objects = measure_objects(points, seg.labels, (P[0, 0], P[1, 1]), background_depth, measure)
+    lap("measure")
+
+    if not np.any(valid):
+        messages.append("no valid disparity: an all-black or textureless frame, or a disparity range that "
+                        "misses the scene; the point cloud is empty")
+    elif len(cloud) == 0:
+        messages.append("no pixel has a positive true disparity: the point cloud is empty")
+    for message in messages:
+        warnings.warn(message, RuntimeWarning, stacklevel=2)
+    return Reconstruction(left, right, disparity, seg.labels, depth, background_depth, cloud, objects,
+                          depth_model, types.MappingProxyType(timings), tuple(messages))

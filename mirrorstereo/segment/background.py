@@ -1,0 +1,128 @@
+"""The supporting background as a low-order surface in disparity, fitted robustly.
+
+A plane in space is a plane in disparity on a rectified pinhole pair: with Z = f B / (d + offset) and
+a plane n . X = c, ``d + offset = (f B / c) (n_x (u - cx) / f + n_y (v - cy) / f + n_z)``, linear in
+(u, v). The matcher's constant offset keeps it linear. So a wall behind the objects is exactly
+``order=1``; ``order=2`` absorbs a gently curved or folded background (wall plus floor seen far away,
+residual lens model error at the periphery).
+
+Example:
+    >>> import numpy as np
+    >>> v, u = np.mgrid[0:40, 0:60].astype(np.float32)
+    >>> disparity = 10 + 0.05 * u - 0.02 * v
+    >>> disparity[10:20, 10:20] += 15  # an object in front
+    >>> surface = fit_background_surface(disparity, np.ones_like(disparity, bool))
+    >>> bool(np.allclose(surface.evaluate((40, 60))[30, 50], 10 + 0.05 * 50 - 0.02 * 30, atol=1e-3))
+    True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mirrorstereo.check import ValueRangeError, check_shape
+
+MIN_FIT_PIXELS = 50  # below this a surface fit is meaningless (all-black or textureless frame)
+
+
+def _design(u: np.ndarray, v: np.ndarray, order: int) -> np.ndarray:
+    """(N, m) monomials of normalised coordinates: 1, u, v (order 1) plus u^2, u v, v^2 (order 2)."""
+    columns = [np.ones_like(u), u, v]
+    if order == 2:
+        columns += [u * u, u * v, v * v]
+    return np.stack(columns, axis=-1)
+
+
+@dataclass(frozen=True, eq=False)
+class BackgroundSurface:
+    """d(u, v) = sum_i c_i m_i(u', v'), with u' = (u - w/2) / w, v' = (v - h/2) / w (px, normalised so the
+    least squares are well conditioned).
+
+    Attributes:
+        coefficients: (3,) for order 1 or (6,) for order 2, float64, px.
+        order: 1 (plane) or 2 (quadratic surface).
+        size: (w, h) of the map the surface was fitted on, px.
+        inlier_fraction: share of the fitted valid pixels within the inlier band, in [0, 1].
+    """
+
+    coefficients: np.ndarray
+    order: int
+    size: tuple[int, int]
+    inlier_fraction: float
+
+    def at(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Disparity of the surface at pixels (u, v) (any matching shapes), px, float64."""
+        w, h = self.size
+        un = (np.asarray(u, np.float64) - w / 2) / w
+        vn = (np.asarray(v, np.float64) - h / 2) / w
+        return _design(un, vn, self.order) @ self.coefficients
+
+    def evaluate(self, shape: tuple[int, int]) -> np.ndarray:
+        """(H, W) float32 disparity of the surface at every pixel of a map of ``shape`` (H, W), px."""
+        v, u = np.mgrid[0:shape[0], 0:shape[1]]
+        return self.at(u, v).astype(np.float32)
+
+
+def fit_background_surface(disparity_px: np.ndarray, valid: np.ndarray, *, order: int = 1,
+                           inlier_px: float = 1.0, hypotheses: int = 256, samples: int = 4000,
+                           behind_weight: float = 0.5, seed: int = 0) -> BackgroundSurface | None:
+    """RANSAC then least squares: the dominant far surface of a disparity map.
+
+    Nearer objects only ever add disparity, so a hypothesis that leaves many pixels *behind* it (more
+    than ``inlier_px`` below) is the front face of an object, not the wall: each such pixel costs
+    ``behind_weight`` inliers in the score.
+
+    Args:
+        disparity_px: (H, W) float px (any positive-disparity convention with a constant offset).
+        valid: (H, W) bool, the pixels to fit.
+        order: 1 (plane) or 2 (quadratic).
+        inlier_px: half width of the inlier band, px.
+        hypotheses: RANSAC samples, all scored at once (vectorised).
+        samples: valid pixels the hypotheses are scored on (a random subset).
+        behind_weight: score penalty per pixel behind a hypothesis, in inliers.
+        seed: seeds the random subsets.
+
+    Returns:
+        The surface, or None if fewer than ``MIN_FIT_PIXELS`` valid pixels exist.
+
+    Raises:
+        ShapeError: shapes differ or are not 2-D. ValueRangeError: bad order / band.
+    """
+    check_shape(disparity_px, ("H", "W"), "disparity_px")
+    check_shape(valid, disparity_px.shape, "valid")
+    if order not in (1, 2):
+        raise ValueRangeError(f"order: expected 1 or 2, got {order}")
+    if not inlier_px > 0:
+        raise ValueRangeError(f"inlier_px: expected a positive number, got {inlier_px}")
+    height, width = disparity_px.shape
+    rows, cols = np.nonzero(valid & np.isfinite(disparity_px))
+    if rows.size < MIN_FIT_PIXELS:
+        return None
+    values = disparity_px[rows, cols].astype(np.float64)
+    un = (cols - width / 2) / width
+    vn = (rows - height / 2) / width
+    A = _design(un, vn, order)
+    m = A.shape[1]
+    rng = np.random.default_rng(seed)
+    subset = rng.choice(rows.size, size=min(samples, rows.size), replace=False)
+    A_s, d_s = A[subset], values[subset]
+    picks = rng.integers(0, rows.size, size=(hypotheses, m))
+    with np.errstate(all="ignore"):
+        # normal equations with a tiny ridge: degenerate (collinear) samples stay solvable and score badly
+        M = A[picks]
+        coef = np.linalg.solve(np.einsum("hki,hkj->hij", M, M) + 1e-9 * np.eye(m),
+                               np.einsum("hki,hk->hi", M, values[picks])[..., None])[..., 0]
+    residual = d_s[None, :] - coef @ A_s.T  # (hypotheses, samples)
+    score = (np.abs(residual) < inlier_px).sum(axis=1) - behind_weight * (residual < -inlier_px).sum(axis=1)
+    score[~np.all(np.isfinite(coef), axis=1)] = -np.inf
+    best = coef[int(np.argmax(score))]
+    # least-squares polish on the inliers of all valid pixels (a few rounds: the band moves with the fit)
+    for _ in range(3):
+        inliers = np.abs(values - A @ best) < inlier_px
+        if inliers.sum() < m:
+            break
+        best = np.linalg.lstsq(A[inliers], values[inliers], rcond=None)[0]
+    fraction = float(np.mean(np.abs(values - A @ best) < inlier_px))
+    return BackgroundSurface(best, order, (width, height), fraction)

@@ -1,0 +1,290 @@
+"""Object identification: marker-controlled watershed on the rectified left view.
+
+Markers come from the disparity: the supporting background is fitted as a low-order surface in
+disparity (:func:`~mirrorstereo.segment.background.fit_background_surface`), objects are what stands
+significantly nearer. Sure foreground is the strongly nearer part, cut along disparity steps (so that two
+objects that touch in the image stay two) and shrunk; sure background the part on the surface, shrunk;
+the band between them is left to ``cv2.watershed``, which floods it along the image. With a frame of the
+empty rig (``background_bgr``), the colour difference to it sharpens both markers and the flooding.
+
+Holes of the matcher are filled with the farther of their row neighbours
+(:func:`~mirrorstereo.match.fill_scanline_background`, with the background surface closing each row's
+ends): most holes are occlusions next to an object's left edge, which lie on the background. A filled
+hole never seeds an object, and next to an object it seeds nothing: an object's own left limb, which
+the right view cannot see, is such a hole and is left to the flooding.
+
+Example:
+    >>> import numpy as np
+    >>> from mirrorstereo.match import Disparity
+    >>> from mirrorstereo.segment import match_objects
+    >>> rng = np.random.default_rng(0)
+    >>> left = rng.integers(100, 156, (60, 80, 3), dtype=np.uint8)  # a textured grey wall
+    >>> left[20:40, 30:50] = (40, 40, 220)  # a red object
+    >>> d = np.full((60, 80), 10.0, np.float32)
+    >>> d[20:40, 30:50] = 25.0  # standing 15 px nearer than the wall
+    >>> seg = segment_objects(left, Disparity(d, np.ones_like(d, bool)))
+    >>> truth = np.zeros((60, 80), int)
+    >>> truth[20:40, 30:50] = 1
+    >>> seg.count, match_objects(seg.labels, truth).mean_iou > 0.8, int(seg.labels[5, 5])
+    (1, True, 0)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from mirrorstereo.check import InputError, check_shape
+from mirrorstereo.match.disparity import Disparity
+from mirrorstereo.match.fill import fill_scanline_background
+from mirrorstereo.segment.background import BackgroundSurface, fit_background_surface
+
+NO_DATA = -1  # label outside the rectified view (no image data, no disparity)
+BACKGROUND = 0
+
+# cv2.watershed's own marker values: 0 unknown, -1 on the watershed lines it draws
+_WS_UNKNOWN, _WS_BACKGROUND, _WS_FIRST_OBJECT = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class WatershedConfig:
+    """Settings of :func:`segment_objects`. Disparity thresholds are in px of the matched disparity.
+
+    Attributes:
+        background_order: 1: the background is a plane in disparity (an ideal pinhole pair looking at a
+            wall); 2: a quadratic surface, the default: a convex-mirror view is not a pinhole, and the
+            calibrated model leaves a flat wall up to about 2 px off a plane at the periphery of the
+            default rig's views, enough to raise false objects there.
+        inlier_px: half width of the band around the background surface that counts as on it, for the
+            fit, px.
+        foreground_px: a pixel at least this much nearer than the background (in disparity) is sure
+            foreground, px.
+        background_px: a pixel at most this much nearer is sure background, px.
+        edge_px: a disparity step of at least this between neighbours separates two regions (object from
+            object, object from background), px.
+        foreground_erode_px: radius by which sure foreground shrinks (the matcher's window fattens
+            objects by about half a window), px.
+        background_erode_px: radius by which sure background shrinks away from the unknown band, px.
+        min_object_px: sure-foreground components with fewer measured pixels are dropped (speckles), px.
+        hole_margin_px: matcher holes closer than this to measured foreground are left to the flooding
+            instead of marking background (self-occluded limbs of objects are such holes), px.
+        difference_foreground: with a background frame, a colour difference (max over channels, 8-bit,
+            after smoothing) at least this is sure foreground.
+        difference_background: with a background frame, a difference below this is required for sure
+            background.
+        smooth_px: sigma of the Gaussian that smooths the image the watershed floods, px (0: none).
+        seed: seeds the robust background fit.
+    """
+
+    background_order: int = 2
+    inlier_px: float = 1.0
+    foreground_px: float = 3.0
+    background_px: float = 0.8
+    edge_px: float = 2.5
+    foreground_erode_px: int = 2
+    background_erode_px: int = 2
+    min_object_px: int = 150
+    hole_margin_px: int = 8
+    difference_foreground: float = 30.0
+    difference_background: float = 12.0
+    smooth_px: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.background_order not in (1, 2):
+            raise ValueError(f"background_order: expected 1 or 2, got {self.background_order}")
+        for name in ("inlier_px", "foreground_px", "background_px", "edge_px"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: expected a positive number, got {getattr(self, name)}")
+        if self.background_px >= self.foreground_px:
+            raise ValueError(f"background_px ({self.background_px}) must be below foreground_px "
+                             f"({self.foreground_px})")
+        for name in ("foreground_erode_px", "background_erode_px", "min_object_px", "hole_margin_px"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name}: expected an integer >= 0, got {value!r}")
+        if not 0 <= self.difference_background < self.difference_foreground:
+            raise ValueError("difference_background must be >= 0 and below difference_foreground")
+        if self.smooth_px < 0:
+            raise ValueError(f"smooth_px: expected >= 0, got {self.smooth_px}")
+
+
+@dataclass(frozen=True, eq=False)
+class Segmentation:
+    """Objects in the rectified left view.
+
+    Attributes:
+        labels: (H, W) int32: -1 no data (outside the view), 0 background, 1..count objects.
+        count: number of objects.
+        background: the fitted background surface in matched disparity (px), or None where there was too
+            little disparity to fit one (then every pixel with data is background).
+        residual_px: (H, W) float32, hole-filled disparity minus the background surface, px (NaN outside
+            the data mask, or everywhere without a surface): how far in front of the background each
+            pixel stands.
+    """
+
+    labels: np.ndarray
+    count: int
+    background: BackgroundSurface | None
+    residual_px: np.ndarray
+
+
+def _disk(radius: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+
+
+def _erode(mask: np.ndarray, radius: int) -> np.ndarray:
+    if radius == 0:
+        return mask
+    return cv2.erode(mask.astype(np.uint8), _disk(radius), borderType=cv2.BORDER_REPLICATE).astype(bool)
+
+
+def view_data_mask(left_bgr: np.ndarray) -> np.ndarray:
+    """(H, W) bool: where a rectified view holds image data (rectification writes 0 outside the view).
+
+    A dark pixel inside the view survives: the mask is the non-zero pixels closed by a 5 px disk and with
+    holes that do not touch the border filled.
+    """
+    check_shape(left_bgr, ("H", "W", 3), "left_bgr")
+    nonzero = (left_bgr.max(axis=2) > 0).astype(np.uint8)
+    closed = cv2.morphologyEx(nonzero, cv2.MORPH_CLOSE, _disk(2))
+    # fill interior holes: flood the outside from the border, what the flood misses is inside
+    padded = np.pad(1 - closed, 1, constant_values=1)
+    flood = padded.copy()
+    cv2.floodFill(flood, None, (0, 0), 2)
+    return (closed > 0) | (flood[1:-1, 1:-1] != 2)
+
+
+def _depth_edges(disparity_px: np.ndarray, valid: np.ndarray, step_px: float) -> np.ndarray:
+    """(H, W) bool: pixels on either side of a neighbour step of at least ``step_px`` (valid pairs only)."""
+    edges = np.zeros(disparity_px.shape, bool)
+    for axis in (0, 1):
+        step = np.abs(np.diff(disparity_px, axis=axis)) >= step_px
+        both = np.logical_and(np.take(valid, range(valid.shape[axis] - 1), axis=axis),
+                              np.take(valid, range(1, valid.shape[axis]), axis=axis))
+        jump = step & both
+        if axis == 0:
+            edges[:-1] |= jump
+            edges[1:] |= jump
+        else:
+            edges[:, :-1] |= jump
+            edges[:, 1:] |= jump
+    return edges
+
+
+def _fill_holes(disparity_px: np.ndarray, measured: np.ndarray, background_px: np.ndarray) -> np.ndarray:
+    """(H, W) float32: measured disparity, holes filled with the farther of their row neighbours.
+
+    A hole open to one side only (the view's edge, the part of the left view the right view does not
+    see) would take whatever lies on its one side, often an object; a column of the background
+    surface at each end of every row closes such holes onto the background instead.
+    """
+    height, width = disparity_px.shape
+    padded = np.empty((height, width + 2), np.float32)
+    padded[:, 1:-1] = disparity_px
+    padded[:, 0], padded[:, -1] = background_px[:, 0], background_px[:, -1]
+    ends = np.ones((height, 1), bool)
+    valid = np.concatenate([ends, measured, ends], axis=1)
+    return fill_scanline_background(Disparity(padded, valid)).disparity_px[:, 1:-1]
+
+
+def _difference(left_bgr: np.ndarray, background_bgr: np.ndarray, smooth_px: float) -> np.ndarray:
+    """(H, W) float32 max-over-channels |left - background|, 8-bit units, smoothed against sensor noise."""
+    diff = cv2.absdiff(left_bgr, background_bgr).max(axis=2).astype(np.float32)
+    return cv2.GaussianBlur(diff, (0, 0), max(smooth_px, 1.0))
+
+
+def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: WatershedConfig = WatershedConfig(), *,
+                    data_mask: np.ndarray | None = None, background_bgr: np.ndarray | None = None) -> Segmentation:
+    """Label the objects standing in front of the background of a rectified left view.
+
+    Args:
+        left_bgr: (H, W, 3) uint8 BGR rectified left view.
+        disparity: the matcher's left disparity, (H, W) float32 px with its valid mask.
+        config: thresholds and morphology.
+        data_mask: (H, W) bool, where the view has data; None: :func:`view_data_mask` of ``left_bgr``.
+        background_bgr: optional (H, W, 3) uint8 BGR rectified left view of the empty rig (same
+            rectification), whose colour difference to ``left_bgr`` marks objects too.
+
+    Returns:
+        :class:`Segmentation`; labels (H, W) int32, -1 outside ``data_mask``, 0 background, 1..N objects.
+
+    Raises:
+        ShapeError: sizes differ. InputError: wrong dtype.
+    """
+    check_shape(left_bgr, ("H", "W", 3), "left_bgr")
+    shape = left_bgr.shape[:2]
+    check_shape(disparity.disparity_px, shape, "disparity")
+    if left_bgr.dtype != np.uint8:
+        raise InputError(f"left_bgr: expected dtype uint8, got {left_bgr.dtype}")
+    data = view_data_mask(left_bgr) if data_mask is None else np.asarray(data_mask, bool)
+    check_shape(data, shape, "data_mask")
+    difference = None
+    if background_bgr is not None:
+        check_shape(background_bgr, left_bgr.shape, "background_bgr")
+        if background_bgr.dtype != np.uint8:
+            raise InputError(f"background_bgr: expected dtype uint8, got {background_bgr.dtype}")
+        difference = _difference(left_bgr, background_bgr, config.smooth_px)
+
+    measured = disparity.valid & data
+    surface = fit_background_surface(disparity.disparity_px, measured, order=config.background_order,
+                                     inlier_px=config.inlier_px, seed=config.seed)
+    labels = np.where(data, BACKGROUND, NO_DATA).astype(np.int32)
+    if surface is None:
+        return Segmentation(labels, 0, None, np.full(shape, np.nan, np.float32))
+
+    background_px = surface.evaluate(shape)
+    filled = _fill_holes(disparity.disparity_px, measured, background_px)
+    residual = np.where(data, filled - background_px, np.nan).astype(np.float32)
+    near = np.nan_to_num(residual, nan=0.0)
+
+    edges = _depth_edges(disparity.disparity_px, measured, config.edge_px)
+    if difference is None:
+        # A filled hole never seeds an object: between two objects it takes the farther one's disparity
+        # though it may be background. Nor does it seed background next to an object: an object's own
+        # left limb, which the right view cannot see, is a hole that takes the wall's disparity.
+        sure_fg = measured & (near >= config.foreground_px)
+        beside = cv2.dilate(sure_fg.astype(np.uint8), _disk(config.hole_margin_px)).astype(bool)
+        sure_bg = data & (near <= config.background_px) & (measured | ~beside)
+    else:
+        # the empty rig shows where something new stands, even where matching failed; a measured
+        # disparity on the background surface still vetoes it (and vice versa)
+        sure_fg = data & (difference >= config.difference_foreground) & ~(measured & (near <= config.background_px))
+        sure_bg = data & (difference < config.difference_background) & ~(measured & (near >= config.foreground_px))
+    sure_fg = _erode(sure_fg & ~edges, config.foreground_erode_px)
+    sure_bg = _erode(sure_bg, config.background_erode_px) | ~data
+
+    count, components, stats, _ = cv2.connectedComponentsWithStats(sure_fg.astype(np.uint8), connectivity=8)
+    # a component must hold enough evidence: measured disparity (hole filling alone never makes an
+    # object) or, with an empty-rig frame, the colour difference it was found by
+    evidence = measured if difference is None else data
+    support = np.bincount(components[evidence], minlength=count)
+    keep = support >= config.min_object_px
+    keep[0] = False
+    new_id = np.zeros(count, np.int32)
+    new_id[keep] = np.arange(_WS_FIRST_OBJECT, _WS_FIRST_OBJECT + int(keep.sum()))
+    markers = np.where(sure_bg, _WS_BACKGROUND, _WS_UNKNOWN).astype(np.int32)
+    markers = np.where(new_id[components] > 0, new_id[components], markers).astype(np.int32)
+    n_objects = int(keep.sum())
+    if n_objects == 0:
+        return Segmentation(labels, 0, surface, residual)
+
+    flood = left_bgr if difference is None else cv2.cvtColor(np.clip(difference, 0, 255).astype(np.uint8),
+                                                             cv2.COLOR_GRAY2BGR)
+    if config.smooth_px > 0 and difference is None:
+        flood = cv2.GaussianBlur(flood, (0, 0), config.smooth_px)
+    cv2.watershed(np.ascontiguousarray(flood), markers)
+    # watershed lines (-1, also the whole image border) run on an object's outermost pixels, about half
+    # of which are object in truth: they take the smallest neighbouring label, i.e. the background where
+    # it is one of the two (on 20 random scenes: -2 % object area and mean IoU 0.952 this way, +4 % and
+    # 0.949 giving them to the object)
+    lines = markers == -1
+    far = np.float32(1 << 20)  # above any label: a line pixel never takes another line's value
+    grown = cv2.erode(np.where(lines, far, markers).astype(np.float32), _disk(1))
+    grown = np.where(grown >= far, _WS_BACKGROUND, grown).astype(np.int32)
+    markers = np.where(lines, grown, markers)
+    labels = np.where(markers >= _WS_FIRST_OBJECT, markers - (_WS_FIRST_OBJECT - 1), BACKGROUND)
+    labels = np.where(data, labels, NO_DATA).astype(np.int32)
+    return Segmentation(labels, n_objects, surface, residual)

@@ -1,0 +1,101 @@
+"""reconstruct_frame: input checks, frames without texture, and a rendered frame end to end."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from mirrorstereo.check import ConfigError, InputError, ShapeError
+from mirrorstereo.match import MatcherConfig
+from mirrorstereo.recon import Reconstruction, max_disparity_px, reconstruct_frame
+from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
+from mirrorstereo.segment import NO_DATA
+from tests.conftest import calibrated
+
+H, W = 60, 90
+STAGES = {"rectify", "match", "segment", "depth", "measure"}
+
+
+def _calibration() -> RigCalibration:
+    P = np.array([[300.0, 0, 44.5, 0], [0, 300.0, 29.0, 0], [0, 0, 1, 0]])
+    P_right = P.copy()
+    P_right[0, 3] = -300.0 * 70
+    view = lambda mirror, proj: ViewCalibration(mirror, np.eye(3), np.zeros(5), np.eye(3), proj)  # noqa: E731
+    return RigCalibration((W, H), (W, H), view(1, P), view(0, P_right), np.eye(3), np.array([-70.0, 0, 0]),
+                          np.eye(4))
+
+
+def _identity(frame):
+    """A stand-in rectifier: the frame is already a rectified view (both views the same)."""
+    return frame, frame
+
+
+MATCHER = MatcherConfig("sgm", max_disparity_px=16)
+
+
+def test_all_black_frame_gives_an_empty_cloud_and_a_warning():
+    with pytest.warns(RuntimeWarning, match="no valid disparity"):
+        result = reconstruct_frame(np.zeros((H, W, 3), np.uint8), _calibration(), MATCHER, _identity)
+    assert isinstance(result, Reconstruction)
+    assert len(result.cloud) == 0 and result.cloud.points_mm.shape == (0, 3) and result.objects == ()
+    assert np.all(result.labels == NO_DATA) and np.all(np.isnan(result.depth_mm))
+    assert result.warnings and set(result.timings_s) == STAGES
+
+
+def test_textureless_frame_does_not_crash_or_invent_objects():
+    grey = np.full((H, W, 3), 128, np.uint8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a warning is fine here, a crash is not
+        result = reconstruct_frame(grey, _calibration(), MATCHER, _identity)
+    assert result.objects == () and result.labels.shape == (H, W)
+    assert len(result.cloud) == int(np.isfinite(result.depth_mm).sum())
+
+
+@pytest.mark.parametrize("frame, error, message", [
+    (np.zeros((H, W + 2, 3), np.uint8), ShapeError, r"expected shape \(60, 90, 3\)"),
+    (np.zeros((H, W), np.uint8), ShapeError, "calibration's frame size"),
+    (np.zeros((H, W, 3), np.float64), InputError, "uint8"),
+    ([[0]], InputError, "numpy array"),
+])
+def test_bad_frames_raise_typed_errors(frame, error, message):
+    with pytest.raises(error, match=message):
+        reconstruct_frame(frame, _calibration(), MATCHER, _identity)
+
+
+def test_a_bad_background_frame_is_named():
+    frame = np.zeros((H, W, 3), np.uint8)
+    with pytest.raises(ShapeError, match="background_frame_bgr"):
+        reconstruct_frame(frame, _calibration(), MATCHER, _identity, background_frame_bgr=frame[:, 1:])
+
+
+def test_mirror_model_needs_the_rig():
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)
+    with pytest.raises(ConfigError, match="needs the rig"):
+        reconstruct_frame(frame, _calibration(), MATCHER, _identity, depth_model="mirror")
+
+
+def test_rendered_frame_end_to_end():
+    from mirrorstereo.sim.random_scene import random_object_scene
+    from mirrorstereo.sim.render import RenderOptions, render
+
+    rig, calib, _, _, _ = calibrated("default")
+    scene = random_object_scene(4, rig, kinds=("sphere", "box"))
+    frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
+    matcher = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0))
+    result = reconstruct_frame(frame.image, calib, matcher, rig=rig)  # builds its own rectifier
+    w, h = calib.rectified_size
+    assert result.left_bgr.shape == result.right_bgr.shape == (h, w, 3)
+    assert result.labels.shape == result.depth_mm.shape == result.disparity.shape == (h, w)
+    assert result.warnings == () and set(result.timings_s) == STAGES
+    assert [m.label for m in result.objects] == [1, 2] and result.labels.max() == 2
+    # the cloud is the depth map's finite pixels, coloured from the left view, with their labels
+    u, v = result.cloud.pixel.T
+    np.testing.assert_array_equal(result.cloud.points_mm[:, 2], result.depth_mm[v, u])
+    np.testing.assert_array_equal(result.cloud.colors_bgr, result.left_bgr[v, u])
+    np.testing.assert_array_equal(result.cloud.label, result.labels[v, u])
+    assert len(result.cloud) == int(np.isfinite(result.depth_mm).sum())
+    # objects sit in front of the wall: nearer than the background behind them
+    for m in result.objects:
+        behind = result.background_depth_mm[result.labels == m.label]
+        assert m.centroid_mm[2] < np.median(behind) and m.volume_mm3 > 0 and m.area_mm2 > 0

@@ -1,0 +1,161 @@
+"""Object identification: background fit, markers and watershed, IoU scoring, and rendered scenes."""
+
+
+import numpy as np
+import pytest
+
+from mirrorstereo.match import Disparity, MatcherConfig
+from mirrorstereo.segment import (
+    NO_DATA,
+    WatershedConfig,
+    fit_background_surface,
+    match_objects,
+    segment_objects,
+    view_data_mask,
+)
+from tests.conftest import calibrated_chain
+
+H, W = 90, 130  # H != W so a swapped axis shows
+
+
+def _wall(seed=0, shape=(H, W)):
+    """A textured grey wall image and its disparity: a gentle slope, as a tilted wall gives."""
+    rng = np.random.default_rng(seed)
+    image = rng.integers(90, 170, (*shape, 3), dtype=np.uint8)
+    v, u = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float32)
+    return image, 12.0 + 0.02 * u - 0.01 * v
+
+
+def _paint(image, disparity, rows, cols, colour, disparity_px):
+    image[rows, cols] = colour
+    disparity[rows, cols] = disparity_px
+
+
+def test_background_plane_is_recovered_under_objects_in_front():
+    v, u = np.mgrid[0:H, 0:W].astype(np.float32)
+    disparity = 8.0 + 0.03 * u + 0.05 * v
+    disparity[10:60, 20:90] += 20.0  # a large object: 30 % of the pixels
+    disparity[70:80, 100:120] -= 0.0
+    surface = fit_background_surface(disparity, np.ones((H, W), bool), order=1)
+    np.testing.assert_allclose(surface.evaluate((H, W)), 8.0 + 0.03 * u + 0.05 * v, atol=1e-3)
+    assert surface.inlier_fraction == pytest.approx(1 - 50 * 70 / (H * W), abs=1e-6)
+
+
+def test_background_prefers_the_far_surface_over_a_large_front_face():
+    # a front face covering 55 % of the view still leaves the wall behind it: nothing may lie behind the
+    # background, so the face (which has the whole wall behind it) loses
+    disparity = np.full((H, W), 10.0, np.float32)
+    disparity[:, : int(0.55 * W)] = 30.0
+    surface = fit_background_surface(disparity, np.ones((H, W), bool), order=2)
+    assert np.allclose(surface.evaluate((H, W)), 10.0, atol=1e-3)
+
+
+def test_background_fit_needs_data():
+    assert fit_background_surface(np.zeros((H, W), np.float32), np.zeros((H, W), bool)) is None
+
+
+def test_two_objects_touching_in_the_image_stay_two_and_no_data_is_marked():
+    image, disparity = _wall()
+    _paint(image, disparity, slice(20, 60), slice(20, 60), (40, 40, 220), 30.0)
+    _paint(image, disparity, slice(25, 65), slice(60, 100), (220, 60, 40), 22.0)  # adjacent, 8 px farther
+    truth = np.zeros((H, W), int)
+    truth[20:60, 20:60] = 1
+    truth[25:65, 60:100] = 2
+    data = np.ones((H, W), bool)
+    data[:, -8:] = False
+    image[:, -8:] = 0
+    seg = segment_objects(image, Disparity(disparity, np.ones((H, W), bool)), data_mask=data)
+    assert seg.count == 2
+    score = match_objects(seg.labels, truth)
+    assert score.iou.min() > 0.85 and score.unmatched == 0
+    assert np.all(seg.labels[:, -8:] == NO_DATA) and seg.labels.dtype == np.int32
+    assert seg.labels[5, 5] == 0
+
+
+def test_holes_next_to_an_object_are_flooded_not_marked_background():
+    # the object's left limb has no disparity (the right view cannot see it): the watershed must give it
+    # to the object by colour instead of the wall's filled disparity giving it to the background
+    image, disparity = _wall(1)
+    _paint(image, disparity, slice(20, 70), slice(30, 80), (40, 200, 40), 35.0)
+    valid = np.ones((H, W), bool)
+    valid[20:70, 22:36] = False  # the occlusion band plus 6 px of the object's own limb
+    truth = np.zeros((H, W), int)
+    truth[20:70, 30:80] = 1
+    seg = segment_objects(image, Disparity(disparity, valid))
+    assert match_objects(seg.labels, truth).mean_iou > 0.9
+
+
+def test_a_background_frame_finds_objects_the_matcher_missed():
+    background, disparity = _wall(2)
+    image = background.copy()
+    image[30:60, 40:80] = (30, 30, 200)
+    valid = np.ones((H, W), bool)
+    valid[30:60, 40:80] = False  # no disparity on the object at all
+    truth = np.zeros((H, W), int)
+    truth[30:60, 40:80] = 1
+    without = segment_objects(image, Disparity(disparity, valid))
+    with_bg = segment_objects(image, Disparity(disparity, valid), background_bgr=background)
+    assert without.count == 0
+    assert with_bg.count == 1 and match_objects(with_bg.labels, truth).mean_iou > 0.9
+
+
+def test_all_black_view_has_no_data_and_no_objects():
+    black = np.zeros((H, W, 3), np.uint8)
+    seg = segment_objects(black, Disparity(np.zeros((H, W), np.float32), np.zeros((H, W), bool)))
+    assert seg.count == 0 and seg.background is None and np.all(seg.labels == NO_DATA)
+    assert not view_data_mask(black).any()
+
+
+def test_view_data_mask_keeps_dark_pixels_inside_the_view():
+    image = np.zeros((H, W, 3), np.uint8)
+    image[10:80, 10:120] = 120
+    image[40:45, 50:55] = 0  # a black patch of texture inside the view
+    mask = view_data_mask(image)
+    assert mask[42, 52] and not mask[5, 5] and mask.sum() == 70 * 110
+
+
+def test_match_objects_is_one_to_one_and_counts_false_positives():
+    truth = np.array([[1, 1, 0, 2, 2, 0, 0]])
+    labels = np.array([[5, 5, 0, 3, 0, 7, 7]])
+    score = match_objects(labels, truth)
+    assert score.truth_ids.tolist() == [1, 2] and score.assignment.tolist() == [5, 3]
+    np.testing.assert_allclose(score.iou, [1.0, 0.5])
+    assert score.unmatched == 1 and score.mean_iou == pytest.approx(0.75)
+    assert match_objects(np.zeros((1, 7), int), truth).iou.tolist() == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("field, value", [("background_order", 3), ("foreground_px", 0.5),
+                                          ("min_object_px", -1), ("smooth_px", -1.0)])
+def test_config_rejects_values_that_cannot_work(field, value):
+    with pytest.raises(ValueError, match=field):
+        WatershedConfig(**{field: value})
+
+
+# ------------------------------------------------------------------------------------------------
+# Rendered scenes through the default rig and its calibration (made by the calibrate stage).
+
+def _setup():
+    return calibrated_chain("default")
+
+
+def _scene_iou(seed):
+    from mirrorstereo.eval.truth import rectified_truth
+    from mirrorstereo.recon import max_disparity_px, reconstruct_frame
+    from mirrorstereo.sim.random_scene import random_object_scene
+    from mirrorstereo.sim.render import RenderOptions, render
+
+    rig, calib, pose, maps, rectifier = _setup()
+    frame = render(rig, random_object_scene(seed, rig), RenderOptions(supersample=2, noise_sigma=1.0))
+    matcher = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0))
+    result = reconstruct_frame(frame.image, calib, matcher, rectifier, rig)
+    truth = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], pose)
+    return match_objects(result.labels, truth.object_id.astype(np.int32))
+
+
+def test_rendered_scenes_mean_iou():
+    # acceptance: mean IoU >= 0.85 against the simulator's object ids. Three seeds here for time; over
+    # seeds 0-19 (61 objects) the mean is 0.952, the worst object 0.89 (see the issue's report)
+    scores = [_scene_iou(seed) for seed in (0, 3, 7)]
+    ious = np.concatenate([s.iou for s in scores])
+    assert ious.mean() >= 0.85, ious
+    assert sum(s.unmatched for s in scores) <= 1

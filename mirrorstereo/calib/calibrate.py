@@ -256,8 +256,9 @@ def calibrate_frames(frames: list[np.ndarray], options: CalibrationOptions = Cal
         image_points[0].append(found[0])
         image_points[1].append(found[1])
     if len(used) < options.min_frames:
+        missed = ", ".join(names[i] for i, _ in skipped[:4]) + (", ..." if len(skipped) > 4 else "")
         raise CalibrationError(f"only {len(used)} of {len(frames)} frames show the {pattern[0]}x{pattern[1]} "
-                               f"board in both views; need at least {options.min_frames}")
+                               f"board in both views; need at least {options.min_frames} (not found in: {missed})")
 
     objp = board_object_points(options.board_corners, options.square_mm)
     object_points = [objp] * len(used)

@@ -116,8 +116,34 @@ def print_objects(objects) -> None:
         print(f"{o.label:>6} {o.distance_mm:>12.1f} {o.area_mm2:>11.0f} {o.volume_mm3:>12.0f} {o.point_count:>7}")
 
 
-def cmd_reconstruct(args: argparse.Namespace) -> None:
+def _matcher(name: str, max_disparity: int):
     from mirrorstereo.match import MatcherConfig
+
+    try:
+        return MatcherConfig(name=name, max_disparity_px=max_disparity)
+    except ValueError as err:
+        raise InputError(f"matcher settings: {err}") from None
+
+
+def cmd_disparity(args: argparse.Namespace) -> None:
+    from mirrorstereo.io import read_image, write_pfm
+    from mirrorstereo.match import match
+
+    left, right = read_image(args.left), read_image(args.right)
+    if left.shape != right.shape:
+        raise InputError(f"{args.right}: {right.shape[1]}x{right.shape[0]} px does not match {args.left}'s "
+                         f"{left.shape[1]}x{left.shape[0]}")
+    config = _matcher(args.matcher, args.max_disparity)
+    t0 = time.perf_counter()
+    result = match(left, right, config)
+    seconds = time.perf_counter() - t0
+    # Middlebury's convention: inf where there is no value
+    write_pfm(args.out, np.where(result.valid, result.disparity_px, np.inf).astype(np.float32))
+    print(f"{args.matcher}: {100 * result.valid.mean():.1f} % of pixels have a disparity ({seconds:.2f} s); "
+          f"wrote {args.out} (classical result: the learned refinement is not built yet)")
+
+
+def cmd_reconstruct(args: argparse.Namespace) -> None:
     from mirrorstereo.recon import max_disparity_px, reconstruct_frame
     from mirrorstereo.recon.report import write_reconstruction
 
@@ -127,7 +153,7 @@ def cmd_reconstruct(args: argparse.Namespace) -> None:
         raise InputError(f"{out}: cannot write the outputs there, it is a file")
     rig = _load_rig(args.rig) if args.depth_model == "mirror" else None
     max_d = args.max_disparity or max_disparity_px(calib, args.near_mm)
-    matcher = MatcherConfig(name=args.matcher, max_disparity_px=max_d)
+    matcher = _matcher(args.matcher, max_d)
     print(f"reconstruct: {args.frame} ({frame.shape[1]}x{frame.shape[0]}), matcher {args.matcher}, disparity 0..{max_d} px, "
           f"depth model {args.depth_model}", flush=True)
     result = reconstruct_frame(frame, calib, matcher, rig=rig, depth_model=args.depth_model)
@@ -211,6 +237,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--calib", required=True)
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_rectify)
+
+    p = sub.add_parser("disparity", help="disparity of an already rectified pair (left is the reference)")
+    p.add_argument("left")
+    p.add_argument("right")
+    p.add_argument("--max-disparity", type=int, required=True, help="disparity search range, px")
+    p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default="sgm")
+    p.add_argument("--out", required=True, help="PFM file to write")
+    p.set_defaults(func=cmd_disparity)
 
     p = sub.add_parser("reconstruct", help="one raw frame -> coloured point cloud and per-object measurements")
     p.add_argument("frame")

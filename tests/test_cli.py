@@ -150,3 +150,26 @@ def test_reconstruct_bad_input(tmp_path, capsys):
     code, stdout, err = run(capsys, "reconstruct", tmp_path / "black.png", "--calib", tmp_path / "rig-calib.yaml",
                             "--out", tmp_path / "out")
     assert code == 0 and "warning:" in stdout  # an all-black frame: an empty cloud and a warning, no crash
+
+
+def test_disparity_command_on_a_generated_pair(tmp_path, capsys):
+    from mirrorstereo.eval.metrics import bad
+    from mirrorstereo.io.formats import read_pfm
+    from tests.match.layered_scene import make_layered_scene
+
+    scene = make_layered_scene(height=64, width=128)
+    write_image(tmp_path / "left.png", scene.left_bgr)
+    write_image(tmp_path / "right.png", scene.right_bgr)
+    code, out, err = run(capsys, "disparity", tmp_path / "left.png", tmp_path / "right.png", "--max-disparity",
+                         32, "--out", tmp_path / "d.pfm")
+    assert code == 0, err
+    d = read_pfm(tmp_path / "d.pfm")
+    valid = np.isfinite(d)
+    assert bad(np.where(valid, d, 0), scene.gt_px, valid & ~scene.occluded, 2.0, holes="skip") < 5.0
+    code, _, err = run(capsys, "disparity", tmp_path / "left.png", tmp_path / "right.png", "--max-disparity",
+                       0, "--out", tmp_path / "e.pfm")
+    assert code == 2 and "max_disparity" in _one_error_line(err) and not (tmp_path / "e.pfm").exists()
+    write_image(tmp_path / "small.png", scene.right_bgr[:-4])
+    code, _, err = run(capsys, "disparity", tmp_path / "left.png", tmp_path / "small.png", "--max-disparity",
+                       32, "--out", tmp_path / "e.pfm")
+    assert code == 2 and "does not match" in _one_error_line(err)

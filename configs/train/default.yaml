@@ -1,0 +1,73 @@
+# The shipped RefineNet: trains from scratch on 2 CPU cores in under 30 minutes (max_time guards it).
+#   python -m train fit --config configs/train/default.yaml
+# 2000 simulated 256 x 192 pairs and their SGM disparity are generated once into runs/cache (about a
+# minute with 2 processes, 1.3 GB), then read from memory: on a CPU the data, not the network, is what
+# costs. The network is fully convolutional, so it runs at any view size afterwards (export: 320 x 240).
+seed_everything: 0
+trainer:
+  accelerator: cpu
+  devices: 1
+  strategy: auto
+  max_epochs: 32  # 8000 steps, about 0.12 s each on 2 quiet cores: ~17 min, plus ~1 min of data
+  max_time: "00:00:27:00"
+  check_val_every_n_epoch: 2
+  log_every_n_steps: 25
+  default_root_dir: runs/default
+  logger:
+    class_path: pytorch_lightning.loggers.TensorBoardLogger
+    init_args:
+      save_dir: runs/default
+      name: refine
+  callbacks:
+    - class_path: pytorch_lightning.callbacks.ModelCheckpoint
+      init_args:
+        monitor: val/epe
+        mode: min
+        save_top_k: 1
+        save_last: true
+        filename: best-{epoch}-{step}
+    - class_path: pytorch_lightning.callbacks.EMAWeightAveraging
+      init_args:
+        decay: 0.998  # validation and checkpoints use the average: far less step-to-step noise
+    - class_path: pytorch_lightning.callbacks.LearningRateMonitor
+      init_args:
+        logging_interval: step
+model:
+  net:
+    class_path: mirrorstereo.refine.RefineNet
+    init_args:
+      channels: [16, 24, 32]
+      context_dilations: [1, 2, 4]
+      select: true
+  optimizer:
+    class_path: torch.optim.AdamW
+    init_args:
+      lr: 0.002
+      weight_decay: 0.0001
+  scheduler:
+    class_path: torch.optim.lr_scheduler.CosineAnnealingLR
+    init_args:
+      T_max: 8000  # steps: 32 epochs x 250 batches
+      eta_min: 0.00005
+  hole_weight: 2.0
+  beta_px: 1.0
+  loss: smooth_l1
+  keep_weight: 1.0
+  keep_tolerance_px: 1.0
+data:
+  size: [256, 192]
+  max_disparity_px: 48
+  matcher:
+    name: sgm
+    max_disparity_px: 48
+    window_size_px: 5
+  fill: scanline
+  photometric: true
+  train_seed: 0
+  train_pairs: 2000
+  val_seed: 1000000
+  val_pairs: 64
+  batch_size: 8
+  num_workers: 0
+  cache_dir: runs/cache
+  cache_workers: 2

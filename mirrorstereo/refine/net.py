@@ -1,0 +1,165 @@
+"""RefineNet: a small fully convolutional network that turns a classical disparity map into a dense one.
+
+Input format (all float32, the rectified left view is the reference):
+
+* ``left``: (B, 3, H, W) RGB in [0, 1].
+* ``disparity``: (B, 1, H, W) px, the classical initialisation (e.g. SGM with its holes filled by
+  :func:`mirrorstereo.match.fill_scanline_background`), 0 where there is no value at all.
+* ``valid``: (B, 1, H, W) in {0, 1}, 1 where the matcher measured the pixel (passed its checks), 0 where
+  the value was filled or is missing.
+
+Output: (B, 1, H, W) px, dense. Per pixel the network predicts a *candidate* (the input plus a residual)
+and a *keep-logit*; :meth:`RefineNet.forward` returns the input where the logit is positive and the
+candidate elsewhere (``select``; else a soft blend). A convex loss on the output alone makes the
+network average where the input may be right or far off, wrong either way: in 160 x 120 experiments
+bad-2 rose by 4 points while the EPE fell by 15 %; training the choice with its own loss
+(:func:`~mirrorstereo.refine.loss.keep_loss`) cut the bad-2 rise to 2.4 points at the same EPE.
+Disparities are divided by ``max_disparity_px`` inside, so the weights do not depend on the disparity
+range. Any H, W works: inputs are padded to a multiple of the total stride (8) and the outputs cropped
+back exactly.
+
+Layout (a shallow U-Net): a stride-2 stem to 1/2, an encoder to 1/4 and 1/8, a dilated residual
+context stack at 1/8 (dilations 1, 2, 4: a receptive field of ~200 px, large holes need far context),
+a decoder that adds the skip features back at 1/4 and 1/2, and the residual and keep-logit of each
+pixel of every 2 x 2 block predicted at 1/2 and rearranged to full resolution (pixel shuffle). Nothing
+runs at full resolution but the input and output arithmetic: an early variant with a bilinear
+upsampling and an 8-channel full-size head took about 3x longer in onnxruntime at 320 x 240 (most of
+it in the thin full-size convolutions). No GridSample, so the ONNX graph runs anywhere.
+
+Example:
+    >>> import torch
+    >>> net = RefineNet(max_disparity_px=32.0).eval()
+    >>> left = torch.rand(1, 3, 37, 50)
+    >>> disparity, valid = torch.full((1, 1, 37, 50), 10.0), torch.ones(1, 1, 37, 50)
+    >>> tuple(net(left, disparity, valid).shape)
+    (1, 1, 37, 50)
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from mirrorstereo.check import ShapeError, ValueRangeError, check_positive, check_shape
+from mirrorstereo.refine.padding import InputPadder
+
+STRIDE = 8  # three stride-2 stages
+
+
+def _conv(in_channels: int, out_channels: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(in_channels, out_channels, 3, stride, padding=dilation, dilation=dilation),
+        nn.LeakyReLU(0.1, inplace=True),
+    )
+
+
+class _ResidualBlock(nn.Module):
+    """Two dilated 3x3 convolutions with an identity shortcut."""
+
+    def __init__(self, channels: int, dilation: int) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(channels, channels, 3, padding=dilation, dilation=dilation)
+        self.conv2 = nn.Conv2d(channels, channels, 3, padding=dilation, dilation=dilation)
+        self.act = nn.LeakyReLU(0.1, inplace=True)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.act(x + self.conv2(self.act(self.conv1(x))))
+
+
+def _upsample(x: torch.Tensor) -> torch.Tensor:
+    # Exact factor 2: the padded sizes are multiples of the stride, so every level halves evenly.
+    return F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=False)
+
+
+class RefineNet(nn.Module):
+    """Residual refinement of a classical disparity map (see the module docstring for the format).
+
+    Args:
+        max_disparity_px: the disparity range the network is trained for, px (> 0); inputs and the
+            residual are normalised by it.
+        channels: feature channels at 1/2, 1/4 and 1/8 resolution.
+        context_dilations: one residual block at 1/8 per entry, with that dilation.
+        select: True: each output pixel is either the input or the candidate (hard choice by the
+            keep-logit); False: a soft blend of the two.
+    """
+
+    def __init__(self, max_disparity_px: float = 64.0, channels: tuple[int, int, int] = (16, 24, 32),
+                 context_dilations: tuple[int, ...] = (1, 2, 4), select: bool = True) -> None:
+        super().__init__()
+        check_positive(max_disparity_px, "max_disparity_px")
+        if len(channels) != 3 or any(int(c) < 1 for c in channels):
+            raise ValueRangeError(f"channels: expected 3 positive channel counts, got {channels!r}")
+        if any(int(d) < 1 for d in context_dilations):
+            raise ValueRangeError(f"context_dilations: expected dilations >= 1, got {context_dilations!r}")
+        self.max_disparity_px = float(max_disparity_px)
+        c1, c2, c3 = (int(c) for c in channels)
+        self.init_args = {"max_disparity_px": self.max_disparity_px, "channels": [c1, c2, c3],
+                          "context_dilations": [int(d) for d in context_dilations], "select": bool(select)}
+        self.select = bool(select)
+        inputs = 5  # RGB, normalised disparity, valid
+        self.stem = nn.Sequential(_conv(inputs, c1, stride=2), _conv(c1, c1))
+        self.down2 = nn.Sequential(_conv(c1, c2, stride=2), _conv(c2, c2))
+        self.down3 = _conv(c2, c3, stride=2)
+        self.context = nn.Sequential(*(_ResidualBlock(c3, int(d)) for d in context_dilations))
+        self.lateral3 = nn.Conv2d(c3, c2, 1)
+        self.up2 = _conv(c2, c2)
+        self.lateral2 = nn.Conv2d(c2, c1, 1)
+        self.up1 = _conv(c1, c1)
+        # A residual and a keep-logit for each pixel of every 2 x 2 full-resolution block, predicted at 1/2
+        # and rearranged (pixel shuffle): a learned upsampling that keeps edges, where bilinear would blur
+        # them, and far cheaper than convolutions at full resolution (4x the pixels).
+        self.head = nn.Conv2d(c1, 8, 3, padding=1)
+        # Start as the identity: the untrained network returns its input and training learns corrections.
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+
+    def parts(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The two outputs the network predicts (what training supervises).
+
+        Args:
+            left: (B, 3, H, W) float RGB in [0, 1].
+            disparity: (B, 1, H, W) float px, the initialisation (0 where there is none).
+            valid: (B, 1, H, W) float in {0, 1}, 1 where the matcher measured the pixel.
+
+        Returns:
+            candidate: (B, 1, H, W) float px, ``disparity`` plus the predicted residual.
+            keep_logit: (B, 1, H, W) float, > 0 where the input disparity should be kept as it is.
+        """
+        if not torch.jit.is_tracing():  # while exporting, the sizes are traced tensors
+            check_shape(left, ("B", 3, "H", "W"), "left")
+            batch, _, height, width = left.shape
+            check_shape(disparity, (batch, 1, height, width), "disparity")
+            check_shape(valid, (batch, 1, height, width), "valid")
+            if left.dtype != disparity.dtype or left.dtype != valid.dtype:
+                raise ShapeError(f"left, disparity, valid: expected one float dtype, got {left.dtype}, "
+                                 f"{disparity.dtype}, {valid.dtype}")
+        padder = InputPadder.like(left, STRIDE)
+        scale = 1.0 / self.max_disparity_px
+        x = padder.pad(torch.cat([left, disparity * scale, valid], dim=1))
+        half = self.stem(x)
+        quarter = self.down2(half)
+        eighth = self.context(self.down3(quarter))
+        quarter = self.up2(quarter + _upsample(self.lateral3(eighth)))
+        half = self.up1(half + _upsample(self.lateral2(quarter)))
+        residual, keep_logit = F.pixel_shuffle(self.head(half), 2).split(1, dim=1)
+        candidate = padder.unpad(x[:, 3:4] + residual) * self.max_disparity_px
+        return candidate, padder.unpad(keep_logit)
+
+    def forward(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """Refine ``disparity``.
+
+        Args:
+            left: (B, 3, H, W) float RGB in [0, 1].
+            disparity: (B, 1, H, W) float px, the initialisation (0 where there is none).
+            valid: (B, 1, H, W) float in {0, 1}, 1 where the matcher measured the pixel.
+
+        Returns:
+            (B, 1, H, W) float px, dense: per pixel the input where ``keep_logit > 0``, else the
+            candidate (``select``), or their blend by ``sigmoid(keep_logit)`` (not ``select``).
+        """
+        candidate, keep_logit = self.parts(left, disparity, valid)
+        if self.select:
+            return torch.where(keep_logit > 0, disparity, candidate)
+        return candidate + torch.sigmoid(keep_logit) * (disparity - candidate)

@@ -11,7 +11,7 @@ whose window is chosen from where both views really have data.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import cv2
@@ -87,7 +87,6 @@ class CalibrationReport:
     stereo_rms_px: float
     left_mirror: int
     baseline_mm: float
-    corners: tuple = field(default=(), repr=False)  # per used frame: (view0 corners, view1 corners)
 
 
 def default_split(frame_width: int) -> float:
@@ -311,8 +310,7 @@ def calibrate_frames(frames: list[np.ndarray], options: CalibrationOptions = Cal
     calib = RigCalibration(frame_size=(w, h), rectified_size=rect_size, left=left, right=right, R=R, T=T, Q=Q,
                            rig=rig_name, split_px=split)
     report = CalibrationReport(used=tuple(used), skipped=tuple(skipped), rms_px=(rms[0], rms[1]),
-                               stereo_rms_px=float(stereo_rms), left_mirror=left_mirror, baseline_mm=baseline,
-                               corners=tuple(zip(image_points[0], image_points[1])))
+                               stereo_rms_px=float(stereo_rms), left_mirror=left_mirror, baseline_mm=baseline)
     return calib, report
 
 

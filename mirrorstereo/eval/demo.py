@@ -77,9 +77,9 @@ def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 
     return SimulatedCalibration(calib, pose, path)
 
 
-def true_measurements(rig: RigSpec, scene, sim_calib: SimulatedCalibration, maps) -> list:
-    """The same measurements applied to the simulator's truth: true points and object ids, and the true
-    background behind each object (the scene rendered again without its objects)."""
+def true_measurements(rig: RigSpec, scene, truth, sim_calib: SimulatedCalibration, maps) -> list:
+    """The same measurements applied to the simulator's truth (a ``RectifiedTruth``: true points and
+    object ids) against the true background behind each object (the scene rendered without them)."""
     from dataclasses import replace
 
     from mirrorstereo.eval.truth import rectified_truth
@@ -87,8 +87,6 @@ def true_measurements(rig: RigSpec, scene, sim_calib: SimulatedCalibration, maps
     from mirrorstereo.sim.render import render
 
     calib = sim_calib.calib
-    frame = render(rig, scene)
-    truth = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], sim_calib.pose)
     background_scene = replace(scene, objects=tuple(o for o in scene.objects if o.background))
     behind = None
     if background_scene.objects:
@@ -132,7 +130,7 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
     }
     log(f"disparity vs truth: EPE {figures['epe_px']:.2f} px, bad-2 {figures['bad2_valid_pct']:.1f} % "
         f"(valid pixels), density {figures['density_pct']:.1f} %")
-    true_objects = {o.label: o for o in true_measurements(rig, scene, sim_calib, maps)}
+    true_objects = {o.label: o for o in true_measurements(rig, scene, truth, sim_calib, maps)}
     rows = []
     log(f"{'object':>6} {'distance mm':>18} {'area mm2':>20} {'volume mm3':>24}   (measured / truth)")
     for obj in result.objects:

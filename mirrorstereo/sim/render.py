@@ -182,19 +182,6 @@ def _shade_hits(scene: SceneSpec, primitives: list[Primitive], o: np.ndarray, d:
             colour_out[ray, 2 - channel] = shaded[channel]  # BGR
 
 
-def shade(scene: SceneSpec, primitives: list[Primitive], o: np.ndarray, d: np.ndarray, t: np.ndarray,
-          index: np.ndarray, light_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lambertian colour (N, 3) RGB in [0, 1] and world hit points (N, 3) (NaN where escaped)."""
-    n = len(o)
-    o_rows, d_rows = np.ascontiguousarray(o.T), np.ascontiguousarray(d.T)
-    tried = [(None, rows_rotate(d_rows, prim.R, (2,))[0]) for prim in primitives]
-    colour = np.empty((n, 3), dtype=np.float32)
-    points = np.empty((n, 3))
-    _shade_hits(scene, primitives, o_rows, d_rows, np.asarray(t), np.asarray(index), tried, light_world,
-                slice(0, n), colour, points, np.empty(n, dtype=np.int16))
-    return colour[:, ::-1].astype(np.float64), points
-
-
 def _trace_parallel(scene: SceneSpec, primitives: list[Primitive], rays: MirrorRays, light: np.ndarray,
                     threads: int, shaded: bool):
     """Trace and shade every ray of ``rays`` in contiguous chunks of whole rows of tiles, on ``threads``

@@ -21,11 +21,55 @@ from pathlib import Path
 from mirrorstereo.check import InputError
 
 
+def check_writable(path: str | os.PathLike, folder: bool = False) -> None:
+    """Raise :class:`InputError` unless ``path`` can be written, creating nothing.
+
+    Commands call it before their work, so that an output path that cannot be written fails at once
+    rather than after minutes of computation.
+
+    Args:
+        path: the output file, or with ``folder`` the output folder.
+        folder: ``path`` is a folder that will receive the outputs (it may exist).
+    """
+    path = Path(path)
+    try:
+        _check_writable(path, folder)
+    except OSError as err:  # e.g. a name too long for the file system
+        raise InputError(f"{path}: cannot write there ({err.strerror or err.__class__.__name__})") from None
+
+
+def _check_writable(path: Path, folder: bool) -> None:
+    if path.exists():
+        if folder and not path.is_dir():
+            raise InputError(f"{path}: cannot write the outputs there, it is a file")
+        if not folder and path.is_dir():
+            raise InputError(f"{path}: cannot write, it is a folder")
+    ancestor = path if folder else path.parent
+    missing = [] if folder else [path.name]
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        missing.append(ancestor.name)
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise InputError(f"{path}: cannot write, {ancestor} is a file, not a folder")
+    try:
+        longest = os.pathconf(ancestor, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        longest = 255
+    if any(len(os.fsencode(name)) > longest for name in missing):
+        raise InputError(f"{path}: cannot write, a name is longer than {longest} bytes")
+    # the only portable test of permission (os.access says yes to root even on read-only file systems)
+    with tempfile.TemporaryFile(dir=ancestor):
+        pass
+
+
 def _check_parent(path: Path) -> None:
     parent = path.parent
     if parent.exists() and not parent.is_dir():
         raise InputError(f"{path}: cannot write, {parent} is a file, not a folder")
-    parent.mkdir(parents=True, exist_ok=True)
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"{path}: cannot write there ({err.strerror or err.__class__.__name__})") from None
     if path.is_dir():
         raise InputError(f"{path}: cannot write, it is a folder")
 
@@ -45,8 +89,11 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     """
     path = Path(path)
     _check_parent(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix or ".tmp",
-                               dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix or ".tmp",
+                                   dir=path.parent)
+    except OSError as err:
+        raise InputError(f"{path}: cannot write there ({err.strerror or err.__class__.__name__})") from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:

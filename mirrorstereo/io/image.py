@@ -51,6 +51,8 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
         InputError: the file is missing, empty, truncated or not an image.
     """
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not an image file")
     if not path.is_file():
         raise InputError(f"{path}: file not found")
     data = np.fromfile(path, dtype=np.uint8)
@@ -59,6 +61,9 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     if image is None:
         raise InputError(f"{path}: not a readable image (truncated or unknown format)")
+    if image.dtype.kind == "f" and np.all(np.isfinite(image)) and (image.min() < 0 or image.max() > 1):
+        # clipping would silently turn e.g. a 0..255 float file into a white frame
+        raise InputError(f"{path}: a float image must hold values in [0, 1], got {image.min():.4g}..{image.max():.4g}")
     return to_bgr_uint8(image, str(path))
 
 

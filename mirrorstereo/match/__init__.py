@@ -9,17 +9,19 @@ Conventions: inputs are (H, W, 3) uint8 BGR rectified views, the left one the re
 from mirrorstereo.match.config import GraphCutConfig, MatcherConfig, SgmConfig
 from mirrorstereo.match.consistency import left_right_check
 from mirrorstereo.match.disparity import Disparity
-from mirrorstereo.match.fill import fill_scanline_background, fill_wls
+from mirrorstereo.match.fill import FILLS, fill_holes, fill_scanline_background, fill_wls
 from mirrorstereo.match.graph_cut import graphcut
 from mirrorstereo.match.local import sad, ssd
 from mirrorstereo.match.matcher import match
 from mirrorstereo.match.semiglobal import from_fixed_point, sgm, to_fixed_point
 
 __all__ = [
+    "FILLS",
     "Disparity",
     "GraphCutConfig",
     "MatcherConfig",
     "SgmConfig",
+    "fill_holes",
     "fill_scanline_background",
     "fill_wls",
     "from_fixed_point",

@@ -96,3 +96,26 @@ def fill_wls(disparity: Disparity, left_bgr: np.ndarray, *, smoothness: float = 
     keep = disparity.valid if keep_measured else ~seeded.valid
     result = np.where(keep, disparity.disparity_px, filtered).astype(np.float32)
     return Disparity(result, seeded.valid)
+
+
+FILLS = ("scanline", "wls", "none")
+
+
+def fill_holes(disparity: Disparity, left_bgr: np.ndarray, method: str = "scanline") -> Disparity:
+    """Fill ``disparity``'s holes by ``method`` (one of :data:`FILLS`; ``none`` returns it as it is).
+
+    The one place a fill is chosen by name: the refinement's training data and the edge runtime both use
+    it, so a model always sees the fill it was trained on.
+
+    Raises:
+        ConfigError: an unknown ``method``.
+    """
+    from mirrorstereo.check import ConfigError
+
+    if method == "scanline":
+        return fill_scanline_background(disparity)
+    if method == "wls":
+        return fill_wls(disparity, left_bgr)
+    if method == "none":
+        return disparity
+    raise ConfigError(f"fill: expected one of {list(FILLS)}, got {method!r}")

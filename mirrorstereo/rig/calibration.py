@@ -32,6 +32,9 @@ from mirrorstereo.io.yamlio import load_yaml, save_yaml
 # OpenCV accepts 4, 5, 8, 12 or 14 distortion coefficients (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]]).
 DIST_LENGTHS = (4, 5, 8, 12, 14)
 
+# Largest frame or rectified width / height a calibration may name, px.
+MAX_SIZE_PX = 16384
+
 
 @dataclass(frozen=True, eq=False)
 class ViewCalibration:
@@ -107,7 +110,10 @@ class RigCalibration:
         if math.isnan(self.split_px):
             object.__setattr__(self, "split_px", (int(self.frame_size[0]) - 1) / 2.0)
         for name, shape in (("R", (3, 3)), ("T", (3,)), ("Q", (4, 4))):
-            value = np.asarray(getattr(self, name), dtype=np.float64).reshape(shape)
+            value = np.asarray(getattr(self, name), dtype=np.float64)
+            if value.size != math.prod(shape):
+                raise ValueError(f"{name}: expected {math.prod(shape)} values {shape}, got {value.size}")
+            value = value.reshape(shape)
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"{name}: expected finite values")
             object.__setattr__(self, name, value)
@@ -115,6 +121,8 @@ class RigCalibration:
             size = tuple(int(s) for s in getattr(self, name))
             if len(size) != 2 or min(size) <= 0:
                 raise ValueError(f"{name}: expected (w, h) with positive entries, got {size}")
+            if max(size) > MAX_SIZE_PX:  # the rectification maps of a larger size would not fit in memory
+                raise ValueError(f"{name}: expected (w, h) of at most {MAX_SIZE_PX} px each, got {size}")
             object.__setattr__(self, name, size)
 
     @property
@@ -138,6 +146,38 @@ class RigCalibration:
 
     def views(self) -> tuple[ViewCalibration, ViewCalibration]:
         return self.left, self.right
+
+    def rescaled(self, scale: float) -> RigCalibration:
+        """The same calibration with rectified views ``scale`` times the size (e.g. 0.5: half resolution,
+        for a faster matcher); the raw frame, the distortion and the rotations are unchanged.
+
+        A rectified pixel centre x maps to scale (x + 0.5) - 0.5 (pixel centres at integer coordinates),
+        so the projection matrices gain that affine map; disparities and the disparity offset scale by
+        ``scale`` and every depth f B / (d + offset) is unchanged.
+
+        Example:
+            >>> import numpy as np
+            >>> P = np.array([[500.0, 0, 40, 0], [0, 500.0, 30, 0], [0, 0, 1, 0]])
+            >>> P_right = P.copy(); P_right[0, 2] += 8; P_right[0, 3] = -500.0 * 80
+            >>> view = lambda m, P: ViewCalibration(m, np.eye(3), np.zeros(5), np.eye(3), P)
+            >>> calib = RigCalibration((80, 60), (80, 60), view(1, P), view(0, P_right), np.eye(3),
+            ...                        np.array([-80.0, 0, 0]), np.eye(4))
+            >>> half = calib.rescaled(0.5)
+            >>> half.rectified_size, half.focal_px, half.disparity_offset_px
+            ((40, 30), 250.0, 4.0)
+        """
+        if not (isinstance(scale, (int, float)) and math.isfinite(scale) and 0 < scale <= 4):
+            raise ValueError(f"scale: expected a factor in (0, 4], got {scale!r}")
+        shift = (scale - 1.0) / 2.0
+        A = np.array([[scale, 0.0, shift], [0.0, scale, shift], [0.0, 0.0, 1.0]])
+        views = [dataclasses.replace(view, P_rect=A @ view.P_rect) for view in (self.left, self.right)]
+        P = views[0].P_rect
+        f, cx, cy = P[0, 0], P[0, 2], P[1, 2]
+        offset = views[1].P_rect[0, 2] - cx
+        Q = np.array([[1.0, 0, 0, -cx], [0, 1.0, 0, -cy], [0, 0, 0, f],
+                      [0, 0, 1.0 / self.baseline_mm, offset / self.baseline_mm]])
+        size = tuple(max(1, int(round(n * scale))) for n in self.rectified_size)
+        return dataclasses.replace(self, rectified_size=size, left=views[0], right=views[1], Q=Q)
 
     def raw_columns(self, view: ViewCalibration) -> tuple[float, float]:
         """(lo, hi) raw-frame columns that ``view``'s mirror owns: below ``split_px`` for mirror 0."""

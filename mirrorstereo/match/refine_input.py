@@ -1,0 +1,96 @@
+"""What the learned refinement reads, computed with numpy and OpenCV only (training and the edge runtime
+share this one definition, so a model never sees features made another way than it was trained on).
+
+Every feature is a (1, C, H, W) float32 array named as the ONNX input that takes it:
+
+* ``left``: (1, 3, H, W) RGB in [0, 1], the rectified left view.
+* ``disparity``: (1, 1, H, W) px, the classical disparity with its holes filled, 0 where there is none.
+* ``valid``: (1, 1, H, W) in {0, 1}, 1 where the matcher measured the pixel (before filling).
+* ``error``: (1, 1, H, W) in [0, 1], the photometric error of ``disparity``: mean absolute difference
+  of the left view and the right view sampled at x - d (bilinear), box-averaged over 5 x 5 px. Where
+  the initial value is right this is sensor noise; where it is wrong (an occlusion filled from the
+  wrong side, a mismatch) it is usually large, a cue the left image alone does not give.
+
+A model asks for a subset by name (its ONNX inputs); :func:`network_inputs` computes the ones asked for.
+
+Example:
+    >>> import numpy as np
+    >>> from mirrorstereo.match import Disparity
+    >>> rng = np.random.default_rng(0)
+    >>> right = rng.integers(0, 256, (20, 40, 3), dtype=np.uint8)
+    >>> left = np.roll(right, 3, axis=1)  # left x matches right x - 3
+    >>> filled = Disparity(np.full((20, 40), 3.0, np.float32), np.ones((20, 40), bool))
+    >>> inputs = network_inputs(left, right, filled, filled.valid)
+    >>> sorted(inputs), inputs["left"].shape, float(inputs["error"][0, 0, 10, 20])
+    (['disparity', 'error', 'left', 'valid'], (1, 3, 20, 40), 0.0)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import cv2
+import numpy as np
+
+from mirrorstereo.check import InputError, check_shape
+from mirrorstereo.match.disparity import Disparity
+
+FEATURES = ("left", "disparity", "valid", "error")
+OUTPUT_NAME = "refined"
+ERROR_WINDOW_PX = 5
+
+
+def warp_error(left_bgr: np.ndarray, right_bgr: np.ndarray, disparity_px: np.ndarray) -> np.ndarray:
+    """Photometric error of a disparity map, (H, W) float32 in [0, 1] (see the module docstring).
+
+    Args:
+        left_bgr, right_bgr: (H, W, 3) uint8 rectified views.
+        disparity_px: (H, W) float32 px, left reference.
+    """
+    height, width = disparity_px.shape
+    map_x = np.arange(width, dtype=np.float32)[None, :] - disparity_px.astype(np.float32)
+    map_y = np.broadcast_to(np.arange(height, dtype=np.float32)[:, None], (height, width))
+    warped = cv2.remap(right_bgr, map_x, np.ascontiguousarray(map_y), cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_REPLICATE)
+    diff = cv2.absdiff(left_bgr, warped).astype(np.float32).mean(axis=2) * (1.0 / 255.0)
+    return cv2.blur(diff, (ERROR_WINDOW_PX, ERROR_WINDOW_PX))
+
+
+def network_inputs(left_bgr: np.ndarray, right_bgr: np.ndarray, filled: Disparity, measured_valid: np.ndarray,
+                   names: Iterable[str] = FEATURES) -> dict[str, np.ndarray]:
+    """The refinement's inputs for one rectified pair.
+
+    Args:
+        left_bgr, right_bgr: (H, W, 3) uint8 BGR rectified views.
+        filled: the classical disparity after hole filling (its ``disparity_px`` is used where
+            ``filled.valid``, 0 elsewhere).
+        measured_valid: (H, W) bool, the matcher's own valid mask (before filling).
+        names: the features to compute (a subset of :data:`FEATURES`).
+
+    Returns:
+        {name: (1, C, H, W) float32 array}, C = 3 for ``left``, else 1.
+
+    Raises:
+        InputError: an unknown feature name.
+        ShapeError: the views, disparity and mask do not share one (H, W).
+    """
+    names = tuple(names)
+    unknown = sorted(set(names) - set(FEATURES))
+    if unknown:
+        raise InputError(f"refinement inputs: unknown feature(s) {unknown}; known: {list(FEATURES)}")
+    check_shape(left_bgr, ("H", "W", 3), "left_bgr")
+    size = left_bgr.shape[:2]
+    check_shape(right_bgr, size + (3,), "right_bgr")
+    check_shape(measured_valid, size, "measured_valid")
+    disparity = np.where(filled.valid, filled.disparity_px, 0.0).astype(np.float32)
+    check_shape(disparity, size, "disparity_px")
+    out: dict[str, np.ndarray] = {}
+    if "left" in names:
+        out["left"] = (left_bgr[:, :, ::-1].transpose(2, 0, 1)[None] * np.float32(1.0 / 255.0)).astype(np.float32)
+    if "disparity" in names:
+        out["disparity"] = disparity[None, None]
+    if "valid" in names:
+        out["valid"] = np.asarray(measured_valid, dtype=np.float32)[None, None]
+    if "error" in names:
+        out["error"] = warp_error(left_bgr, right_bgr, disparity)[None, None]
+    return out

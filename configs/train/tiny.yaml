@@ -34,6 +34,7 @@ model:
       channels: [8, 16, 16]
       context_dilations: [1, 2]
       select: true
+      error_input: false
   optimizer:
     class_path: torch.optim.AdamW
     init_args:

@@ -38,7 +38,8 @@ def bench_onnx(path: str | os.PathLike, size: tuple[int, int] = (320, 240), thre
     from mirrorstereo.refine.export import example_inputs, run_onnx, session
 
     sess = session(path, threads)
-    inputs = [t.numpy() for t in example_inputs(size, max_disparity_px)]
+    names = tuple(i.name for i in sess.get_inputs())
+    inputs = [t.numpy() for t in example_inputs(size, max_disparity_px, names=names)]
     return time_call(lambda: run_onnx(sess, *inputs), repeats, warmup)
 
 
@@ -57,11 +58,12 @@ def evaluate_onnx(path: str | os.PathLike, dataset, threads: int = 2) -> dict[st
     from mirrorstereo.refine.lightning import per_pair_metrics
 
     sess = session(path, threads)
+    names = tuple(i.name for i in sess.get_inputs())
     rows = []
     for index in range(len(dataset)):
         sample = dataset[index]
         batch = type(sample)(*(t[None] for t in sample))
-        refined = run_onnx(sess, batch.left.numpy(), batch.disparity.numpy(), batch.valid.numpy())
+        refined = run_onnx(sess, *(t.numpy() for t in batch.inputs(names)))
         rows.append(per_pair_metrics(torch.from_numpy(refined[0, 0]), batch, 0))
     return {name: float(np.nanmean([row[name] for row in rows])) for name in rows[0]}
 

@@ -1,8 +1,9 @@
 """RefineNet checkpoint -> ONNX: a static-size and a dynamic-size ``refine.onnx``, optional INT8.
 
-The graph's format is :class:`~mirrorstereo.refine.net.RefineNet`'s: inputs ``left`` (B, 3, H, W) float32
-RGB in [0, 1], ``disparity`` (B, 1, H, W) float32 px, ``valid`` (B, 1, H, W) float32 in {0, 1}; output
-``refined`` (B, 1, H, W) float32 px. The static file fixes B = 1 and the traced (H, W); the dynamic one
+The graph's format is :class:`~mirrorstereo.refine.net.RefineNet`'s: inputs named by ``net.input_names``
+(``left`` (B, 3, H, W) float32 RGB in [0, 1], ``disparity`` (B, 1, H, W) float32 px, ``valid`` (B, 1, H, W)
+float32 in {0, 1}, and ``error`` (B, 1, H, W) in [0, 1] for a network with ``error_input``; the features of
+:mod:`mirrorstereo.match.refine_input`); output ``refined`` (B, 1, H, W) float32 px. The static file fixes B = 1 and the traced (H, W); the dynamic one
 leaves B, H and W symbolic (the padding to a multiple of 8 is part of the graph).
 
 Torch 2.13's default exporter (torch.export) needs onnxscript, which the project does not depend on;
@@ -31,8 +32,10 @@ from mirrorstereo.check import InputError
 from mirrorstereo.io.atomic import atomic_path
 from mirrorstereo.refine.net import RefineNet
 
-INPUT_NAMES = ("left", "disparity", "valid")
-OUTPUT_NAME = "refined"
+from mirrorstereo.match.refine_input import OUTPUT_NAME
+
+INPUT_NAMES = ("left", "disparity", "valid")  # the inputs every RefineNet takes; see RefineNet.input_names
+WEIGHTS_FORMAT = "mirrorstereo-refinenet"
 
 
 def load_refinenet(checkpoint: str | os.PathLike, trusted: bool = False) -> RefineNet:
@@ -67,16 +70,54 @@ def load_refinenet(checkpoint: str | os.PathLike, trusted: bool = False) -> Refi
     return net.eval()
 
 
-def example_inputs(size: tuple[int, int], max_disparity_px: float, seed: int = 0, batch: int = 1
-                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Random (left, disparity, valid) of (w, h) ``size`` in the network's input format, for tracing and
-    parity checks (about a third of the pixels invalid, as after a left-right check)."""
+def save_weights(net: RefineNet, path: str | os.PathLike) -> Path:
+    """Write the bare network (``init_args`` and ``state_dict``, no optimiser or trainer state) to a small
+    ``refine.pt`` that :func:`load_weights` reads back; atomic."""
+    path = Path(path)
+    state = {"format": WEIGHTS_FORMAT, "init_args": dict(net.init_args),
+             "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}}
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+    return path
+
+
+def load_weights(path: str | os.PathLike) -> RefineNet:
+    """The :class:`RefineNet` of a :func:`save_weights` file, in eval mode (loaded with ``weights_only``).
+
+    Raises:
+        InputError: the file is missing, unreadable, or not a RefineNet weights file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: weights file not found")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises pickle, zip and runtime errors for a damaged file
+        raise InputError(f"{path}: not a readable torch file ({str(err).splitlines()[0] if str(err) else type(err).__name__})"
+                         ) from err
+    if not isinstance(state, dict) or state.get("format") != WEIGHTS_FORMAT:
+        raise InputError(f"{path}: not a RefineNet weights file (no format {WEIGHTS_FORMAT!r})")
+    net = RefineNet(**state["init_args"])
+    try:
+        net.load_state_dict(state["state_dict"])
+    except RuntimeError as err:
+        raise InputError(f"{path}: weights do not fit RefineNet{tuple(state['init_args'].values())}: "
+                         f"{str(err).splitlines()[0]}") from err
+    return net.eval()
+
+
+def example_inputs(size: tuple[int, int], max_disparity_px: float, seed: int = 0, batch: int = 1,
+                   names: tuple[str, ...] = INPUT_NAMES) -> tuple[torch.Tensor, ...]:
+    """Random inputs ``names`` (default: left, disparity, valid) of (w, h) ``size`` in the network's input
+    format, for tracing and parity checks (about a third of the pixels invalid, as after a left-right check)."""
     width, height = size
     generator = torch.Generator().manual_seed(seed)
     left = torch.rand(batch, 3, height, width, generator=generator)
     disparity = torch.rand(batch, 1, height, width, generator=generator) * max_disparity_px
     valid = (torch.rand(batch, 1, height, width, generator=generator) > 0.3).float()
-    return left, disparity, valid
+    error = torch.rand(batch, 1, height, width, generator=generator) * 0.2
+    planes = {"left": left, "disparity": disparity, "valid": valid, "error": error}
+    return tuple(planes[name] for name in names)
 
 
 def export_onnx(net: RefineNet, path: str | os.PathLike, size: tuple[int, int] = (320, 240), dynamic: bool = False,
@@ -96,10 +137,11 @@ def export_onnx(net: RefineNet, path: str | os.PathLike, size: tuple[int, int] =
     import onnx
 
     path = Path(path)
-    example = example_inputs(size, net.max_disparity_px)
+    names = tuple(net.input_names)
+    example = example_inputs(size, net.max_disparity_px, names=names)
     axes = None
     if dynamic:
-        axes = {name: {0: "batch", 2: "height", 3: "width"} for name in INPUT_NAMES + (OUTPUT_NAME,)}
+        axes = {name: {0: "batch", 2: "height", 3: "width"} for name in names + (OUTPUT_NAME,)}
     was_training = net.training
     net.eval()
     try:
@@ -107,7 +149,7 @@ def export_onnx(net: RefineNet, path: str | os.PathLike, size: tuple[int, int] =
             # The TorchScript exporter is deprecated in torch 2.13 but needs no onnxscript (see module doc).
             warnings.filterwarnings("ignore", category=DeprecationWarning)
             warnings.filterwarnings("ignore", category=UserWarning, module=r"torch\.onnx.*")
-            torch.onnx.export(net, example, str(tmp), dynamo=False, input_names=list(INPUT_NAMES),
+            torch.onnx.export(net, example, str(tmp), dynamo=False, input_names=list(names),
                               output_names=[OUTPUT_NAME], dynamic_axes=axes, opset_version=opset,
                               do_constant_folding=True)
             onnx.checker.check_model(str(tmp), full_check=True)
@@ -127,16 +169,19 @@ def session(path: str | os.PathLike, threads: int = 2):
     return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
 
-def run_onnx(sess, left: np.ndarray, disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Run a refine session on (B, 3, H, W), (B, 1, H, W), (B, 1, H, W) float32 arrays; (B, 1, H, W) px."""
-    arrays = (left, disparity, valid)
-    feed = {name: np.ascontiguousarray(a, dtype=np.float32) for name, a in zip(INPUT_NAMES, arrays)}
+def run_onnx(sess, *arrays: np.ndarray) -> np.ndarray:
+    """Run a refine session on its inputs in the session's order (left (B, 3, H, W), disparity, valid
+    (, error) (B, 1, H, W) float32); returns (B, 1, H, W) px."""
+    names = [i.name for i in sess.get_inputs()]
+    if len(arrays) != len(names):
+        raise InputError(f"refine model takes {len(names)} inputs {names}, got {len(arrays)} arrays")
+    feed = {name: np.ascontiguousarray(a, dtype=np.float32) for name, a in zip(names, arrays)}
     return sess.run([OUTPUT_NAME], feed)[0]
 
 
 def parity(path: str | os.PathLike, net: RefineNet, size: tuple[int, int], seed: int = 1, batch: int = 1) -> float:
     """Largest |onnxruntime - torch| disparity, px, on random inputs of (w, h) ``size``."""
-    inputs = example_inputs(size, net.max_disparity_px, seed, batch)
+    inputs = example_inputs(size, net.max_disparity_px, seed, batch, names=tuple(net.input_names))
     was_training = net.training
     net.eval()
     with torch.no_grad():
@@ -147,14 +192,14 @@ def parity(path: str | os.PathLike, net: RefineNet, size: tuple[int, int], seed:
 
 
 def quantize_int8(source: str | os.PathLike, target: str | os.PathLike,
-                  calibration: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None) -> Path:
+                  calibration: Iterable[tuple[np.ndarray, ...]] | None = None) -> Path:
     """INT8 copy of a refine ONNX file.
 
     Args:
         source: float32 ONNX file.
         target: where the INT8 file goes.
         calibration: None: dynamic quantisation (int8 weights, activations quantised at run time);
-            else (left, disparity, valid) float32 arrays in the network's format, for static QDQ
+            else tuples of float32 input arrays in the model's input order, for static QDQ
             quantisation with per-channel weights.
 
     Returns:
@@ -172,7 +217,10 @@ def quantize_int8(source: str | os.PathLike, target: str | os.PathLike,
             if calibration is None:
                 quantize_dynamic(str(prepared), str(tmp), weight_type=QuantType.QInt8)
             else:
-                feeds = [dict(zip(INPUT_NAMES, (np.asarray(a, np.float32) for a in item))) for item in calibration]
+                import onnx
+
+                names = [i.name for i in onnx.load(str(source)).graph.input]
+                feeds = [dict(zip(names, (np.asarray(a, np.float32) for a in item))) for item in calibration]
 
                 class _Reader(CalibrationDataReader):
                     def __init__(self) -> None:
@@ -202,7 +250,7 @@ def export_refine(checkpoint: str | os.PathLike, out_dir: str | os.PathLike, siz
 
     Returns:
         {"static": path, "dynamic": path, "static_parity_px": float, "dynamic_parity_px": float,
-        "max_disparity_px": float}.
+        "max_disparity_px": float, "input_names": tuple of str}.
     """
     net = load_refinenet(checkpoint, trusted)
     out_dir = Path(out_dir)
@@ -210,12 +258,13 @@ def export_refine(checkpoint: str | os.PathLike, out_dir: str | os.PathLike, siz
     dynamic = export_onnx(net, out_dir / "refine_dynamic.onnx", size, dynamic=True)
     return {"static": static, "dynamic": dynamic, "static_parity_px": parity(static, net, size),
             "dynamic_parity_px": parity(dynamic, net, parity_size, batch=2),
-            "max_disparity_px": net.max_disparity_px}
+            "max_disparity_px": net.max_disparity_px, "input_names": tuple(net.input_names)}
 
 
-def simulated_calibration(size: tuple[int, int], max_disparity_px: float, pairs: int = 16, base_seed: int = 5_000_000
-                          ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Network inputs of ``pairs`` simulated pairs (SGM, scanline fill), batch 1 each, for :func:`quantize_int8`.
+def simulated_calibration(size: tuple[int, int], max_disparity_px: float, pairs: int = 16, base_seed: int = 5_000_000,
+                          names: tuple[str, ...] = INPUT_NAMES) -> list[tuple[np.ndarray, ...]]:
+    """Network inputs ``names`` of ``pairs`` simulated pairs (SGM, scanline fill), batch 1 each, for
+    :func:`quantize_int8`.
 
     The seeds start far from the training and validation defaults (0 and 1 000 000).
     """
@@ -226,4 +275,169 @@ def simulated_calibration(size: tuple[int, int], max_disparity_px: float, pairs:
 
     matcher = MatcherConfig(name="sgm", max_disparity_px=int(math.ceil(max_disparity_px)))
     data = PairDataset(base_seed, pairs, size, int(max_disparity_px), matcher)
-    return [tuple(t[None].numpy() for t in data[i][:3]) for i in range(pairs)]
+    return [tuple(t[None].numpy() for t in data[i].inputs(names)) for i in range(pairs)]
+
+
+def load_network(source: RefineNet | str | os.PathLike, trusted: bool = False) -> RefineNet:
+    """A RefineNet from a network, a :func:`save_weights` file (``refine.pt``) or a training checkpoint.
+
+    Raises:
+        InputError: the file is missing or neither kind of file.
+    """
+    if isinstance(source, RefineNet):
+        return source.eval()
+    path = Path(source)
+    if path.suffix == ".ckpt":
+        return load_refinenet(path, trusted)
+    try:
+        return load_weights(path)
+    except InputError as err:
+        if "not a RefineNet weights file" not in str(err):
+            raise
+    return load_refinenet(path, trusted)
+
+
+def onnx_input_names(path: str | os.PathLike) -> list[str]:
+    """The graph input names of an ONNX file, in order."""
+    import onnx
+
+    return [node.name for node in onnx.load(str(path), load_external_data=False).graph.input]
+
+
+def export_bundle(source: RefineNet | str | os.PathLike, calib_path: str | os.PathLike, out_dir: str | os.PathLike,
+                  int8: bool = False, matcher=None, fill: str = "scanline", near_mm: float = 400.0,
+                  parity_size: tuple[int, int] = (257, 181), trusted: bool = False, log=None,
+                  scale: float = 1.0) -> dict:
+    """Write a deployable bundle (see :mod:`mirrorstereo.runtime.bundle` for the layout), all or nothing.
+
+    Everything is staged in a hidden folder beside ``out_dir`` and renamed into place at the end; an
+    existing ``out_dir`` is replaced only then.
+
+    Args:
+        source: a RefineNet, a ``refine.pt`` (:func:`save_weights`) or a training checkpoint (``.ckpt``).
+        calib_path: the rig calibration file (copied into the bundle).
+        out_dir: the bundle folder.
+        int8: also write ``refine_int8.onnx``, static QDQ INT8 quantised from the dynamic model
+            (calibrated on 16 simulated pairs), so that it runs at any size.
+        matcher: the matcher settings (a :class:`~mirrorstereo.match.MatcherConfig`); None: ``sgm`` with
+            its defaults over the rig's range for ``near_mm``.
+        fill: hole filling before refinement (``scanline``, ``wls``, ``none``): the one the model was
+            trained with.
+        near_mm: nearest depth the rig's disparity range covers, mm (when ``matcher`` is None, and for the
+            recorded ``max_disparity_px``).
+        parity_size: (w, h) at which the dynamic and INT8 models are checked against torch, px: not the
+            traced size.
+        trusted: see :func:`load_refinenet`.
+        log: optional callable taking progress lines.
+        scale: size of the bundle's rectified views against the calibration's
+            (:meth:`~mirrorstereo.rig.calibration.RigCalibration.rescaled`; e.g. 0.5 matches and refines at
+            half resolution, about 4x less work); the bundle's ``rig-calib.yaml`` is the rescaled one.
+
+    Returns:
+        the manifest written to ``bundle.json``.
+
+    Raises:
+        InputError, ConfigError: an unreadable network or calibration, or a bad setting.
+    """
+    import hashlib
+    import json
+    import shutil
+    import tempfile
+
+    import cv2
+    import onnx
+    import onnxruntime
+
+    from mirrorstereo import __version__
+    from mirrorstereo.config import to_mapping
+    from mirrorstereo.match import FILLS, MatcherConfig
+    from mirrorstereo.recon import max_disparity_px
+    from mirrorstereo.rectify import rectification_maps
+    from mirrorstereo.rig.calibration import load_calibration, save_calibration
+    from mirrorstereo.runtime import bundle as layout
+    from mirrorstereo.runtime.remap import RemapRectifier
+
+    log = log or (lambda line: None)
+    if fill not in FILLS:
+        raise InputError(f"fill: expected one of {list(FILLS)}, got {fill!r}")
+    net = load_network(source, trusted)
+    calib_path = Path(calib_path)
+    calib = load_calibration(calib_path)
+    if scale != 1.0:
+        try:
+            calib = calib.rescaled(scale)
+        except ValueError as err:
+            raise InputError(f"scale: {err}") from None
+    max_d = max_disparity_px(calib, near_mm)
+    if matcher is None:
+        matcher = MatcherConfig(name="sgm", max_disparity_px=max_d)
+    size = tuple(int(s) for s in calib.rectified_size)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: cannot write the bundle there, it is a file")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=out.parent))
+    try:
+        if scale == 1.0:
+            shutil.copyfile(calib_path, staging / layout.CALIBRATION_FILE)
+        else:
+            save_calibration(staging / layout.CALIBRATION_FILE, calib)
+        RemapRectifier(*rectification_maps(calib), frame_size=calib.frame_size).save(staging / layout.MAPS_FILE)
+        static = export_onnx(net, staging / layout.STATIC_FILE, size, dynamic=False)
+        dynamic = export_onnx(net, staging / layout.DYNAMIC_FILE, size, dynamic=True)
+        save_weights(net, staging / layout.WEIGHTS_FILE)
+        figures = {"static_max_abs_px": parity(static, net, size),
+                   "dynamic_max_abs_px": parity(dynamic, net, parity_size, batch=2),
+                   "size": list(size), "dynamic_size": list(parity_size)}
+        log(f"parity vs torch: static {figures['static_max_abs_px']:.2e} px at {size[0]}x{size[1]}, dynamic "
+            f"{figures['dynamic_max_abs_px']:.2e} px at {parity_size[0]}x{parity_size[1]}")
+        if int8:
+            calibration = simulated_calibration(parity_size, net.max_disparity_px, names=tuple(net.input_names))
+            quantised = quantize_int8(dynamic, staging / layout.INT8_FILE, calibration)
+            figures.update(int8_difference(quantised, net, parity_size))
+            log(f"int8 vs torch at {parity_size[0]}x{parity_size[1]}: max {figures['int8_max_abs_px']:.3f} px, "
+                f"mean {figures['int8_mean_abs_px']:.4f} px")
+        names = onnx_input_names(static)
+        files = {p.name: layout.file_record(p) for p in sorted(staging.iterdir())}
+        manifest = {
+            "format": layout.FORMAT, "format_version": layout.FORMAT_VERSION,
+            "versions": {"mirrorstereo": __version__, "torch": torch.__version__, "onnx": onnx.__version__,
+                         "onnxruntime": onnxruntime.__version__, "opencv": cv2.__version__},
+            "frame_size": [int(s) for s in calib.frame_size], "rectified_size": list(size),
+            "max_disparity_px": int(max_d), "near_mm": float(near_mm), "scale": float(scale),
+            "network_max_disparity_px": float(net.max_disparity_px), "network": to_mapping(net.init_args),
+            "matcher": to_mapping(matcher), "fill": fill, "inputs": names, "output": OUTPUT_NAME,
+            "calibration_sha256": hashlib.sha256(calib_path.read_bytes()).hexdigest(),
+            "files": files, "parity": figures,
+        }
+        (staging / layout.BUNDLE_FILE).write_text(json.dumps(manifest, indent=2) + "\n")
+        os.chmod(staging, 0o777 & ~_umask())
+        previous = None
+        if out.exists():
+            previous = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, previous)
+        os.replace(staging, out)
+        if previous is not None:
+            shutil.rmtree(previous, ignore_errors=True)
+        log(f"wrote bundle {out} ({len(files) + 1} files)")
+        return manifest
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def int8_difference(path: str | os.PathLike, net: RefineNet, size: tuple[int, int], seed: int = 2) -> dict:
+    """|INT8 onnxruntime - torch float32| on one simulated pair of (w, h) ``size``: max and mean, px."""
+    sample = simulated_calibration(size, net.max_disparity_px, pairs=1, base_seed=6_000_000 + seed,
+                                   names=tuple(net.input_names))[0]
+    with torch.no_grad():
+        expected = net(*(torch.from_numpy(a) for a in sample)).numpy()
+    got = run_onnx(session(path), *sample)
+    diff = np.abs(got - expected)
+    return {"int8_max_abs_px": float(diff.max()), "int8_mean_abs_px": float(diff.mean()),
+            "int8_size": list(size)}

@@ -26,10 +26,10 @@ from typing import Literal
 import numpy as np
 import pytorch_lightning as pl
 import torch
-from pytorch_lightning.cli import LightningCLI, LRSchedulerCallable, OptimizerCallable
+from pytorch_lightning.cli import LightningArgumentParser, LightningCLI, LRSchedulerCallable, OptimizerCallable
 from torch.utils.data import DataLoader
 
-from mirrorstereo.check import ConfigError, MirrorStereoError
+from mirrorstereo.check import ConfigError, MirrorStereoError, ValueRangeError
 from mirrorstereo.eval.metrics import bad, density, epe
 from mirrorstereo.match import MatcherConfig
 from mirrorstereo.refine.data import Fill, PairDataset, RefineSample
@@ -58,6 +58,8 @@ class RefineDataModule(pl.LightningDataModule):
         matcher: the classical matcher whose output the network refines (default: SGM).
         fill: how the matcher's holes are filled before the network (``scanline``, ``wls``, ``none``).
         photometric: simulate camera effects (gain, gamma, blur, noise, vignetting).
+        rig: a rig config name whose ray-traced, calibrated and rectified pairs are mixed in, or None.
+        rig_fraction: the fraction of training and validation pairs that are rig pairs, in [0, 1].
         train_seed: seed of the first training pair; pairs use ``train_seed .. train_seed + train_pairs - 1``.
         train_pairs: number of training pairs (one epoch).
         val_seed: seed of the first validation pair; the validation seeds must not overlap the training ones.
@@ -72,7 +74,8 @@ class RefineDataModule(pl.LightningDataModule):
 
     def __init__(self, size: tuple[int, int] = (320, 240), max_disparity_px: int = 64,
                  matcher: MatcherConfig = MatcherConfig(name="sgm", max_disparity_px=64),
-                 fill: Fill = "scanline", photometric: bool = True, train_seed: int = 0, train_pairs: int = 2000,
+                 fill: Fill = "scanline", photometric: bool = True, rig: str | None = None,
+                 rig_fraction: float = 0.0, train_seed: int = 0, train_pairs: int = 2000,
                  val_seed: int = 1_000_000, val_pairs: int = 32, batch_size: int = 8, num_workers: int = 1,
                  cache_dir: Path | None = None, cache_workers: int = 2) -> None:
         super().__init__()
@@ -84,7 +87,7 @@ class RefineDataModule(pl.LightningDataModule):
                               f"{num_workers}")
         self.save_hyperparameters()
         common = dict(size=tuple(size), max_disparity_px=max_disparity_px, matcher=matcher, fill=fill,
-                      photometric=photometric, cache_dir=cache_dir)
+                      photometric=photometric, cache_dir=cache_dir, rig=rig, rig_fraction=rig_fraction)
         # Built here, not in setup(), so a bad combination fails when the config is read.
         self.train_set = PairDataset(train_seed, train_pairs, **common)
         self.val_set = PairDataset(val_seed, val_pairs, **common)
@@ -140,9 +143,9 @@ class RefineModule(pl.LightningModule):
         self.keep_weight = keep_weight
         self.keep_tolerance_px = keep_tolerance_px
 
-    def forward(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-        """(B, 1, H, W) refined disparity px; see :class:`RefineNet`."""
-        return self.net(left, disparity, valid)
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        """(B, 1, H, W) refined disparity px from the inputs ``net.input_names``; see :class:`RefineNet`."""
+        return self.net(*inputs)
 
     def on_fit_start(self) -> None:
         data = getattr(self.trainer, "datamodule", None)
@@ -154,11 +157,11 @@ class RefineModule(pl.LightningModule):
     def compute_loss(self, batch: RefineSample) -> tuple[torch.Tensor, torch.Tensor]:
         """(refined disparity, loss) of a batch."""
         if not self.net.select:  # a soft blend: supervise the output itself
-            prediction = self(batch.left, batch.disparity, batch.valid)
+            prediction = self(*batch.inputs(self.net.input_names))
             return prediction, refine_loss(prediction, batch.gt, batch.valid, hole_weight=self.hole_weight,
                                            beta_px=self.beta_px, kind=self.loss_kind)
         # A hard choice has no gradient: supervise the candidate and the choice, each with its own loss.
-        candidate, keep_logit = self.net.parts(batch.left, batch.disparity, batch.valid)
+        candidate, keep_logit = self.net.parts(*batch.inputs(self.net.input_names))
         loss = refine_loss(candidate, batch.gt, batch.valid, hole_weight=self.hole_weight, beta_px=self.beta_px,
                            kind=self.loss_kind)
         if self.keep_weight > 0:
@@ -168,6 +171,11 @@ class RefineModule(pl.LightningModule):
 
     def training_step(self, batch: RefineSample, batch_index: int) -> torch.Tensor:
         _, loss = self.compute_loss(batch)
+        if not torch.isfinite(loss):
+            # Stop before the optimiser step, so the weights and every checkpoint stay finite.
+            raise ValueRangeError(f"train/loss: expected a finite number, got {float(loss)} at global step "
+                                  f"{self.global_step} (epoch {self.current_epoch}, batch {batch_index}); training "
+                                  f"stopped before the optimiser step, the last checkpoint holds the state before it")
         self.log("train/loss", loss, prog_bar=True, batch_size=len(batch.left))
         return loss
 
@@ -188,6 +196,11 @@ class RefineModule(pl.LightningModule):
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": self.scheduler(optimizer), "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
+        broken = [name for name, value in checkpoint["state_dict"].items()
+                  if value.is_floating_point() and not bool(torch.isfinite(value).all())]
+        if broken:  # raised before Lightning writes the file: a NaN state never reaches a checkpoint
+            raise ValueRangeError(f"checkpoint at global step {self.global_step}: {len(broken)} weight tensors hold "
+                                  f"NaN/inf (first: {broken[0]}); not written, training stopped")
         # Enough to rebuild the bare network without Lightning or the training config (export does).
         checkpoint["refine_net"] = {"class_path": f"{type(self.net).__module__}.{type(self.net).__name__}",
                                     "init_args": self.net.init_args}
@@ -226,9 +239,32 @@ def per_pair_metrics(prediction: torch.Tensor, batch: RefineSample, index: int) 
     }
 
 
+class _OneLineParser(LightningArgumentParser):
+    """Reports a config error as one line on stderr and exit code 2 (jsonargparse prints the whole usage)."""
+
+    def error(self, message: str, ex: Exception | None = None):
+        if not self.exit_on_error:  # a subcommand's parser: the parent reports what it raises
+            super().error(message, ex)
+        print(f"error: {' '.join(str(message).split())}{_config_note(getattr(self, 'args', None))}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _config_note(args: Sequence[str] | None) -> str:
+    """`` (config: FILE)`` naming the ``--config`` files among ``args`` (default: the command line), or ''."""
+    args = list(sys.argv[1:] if args is None else args)
+    files = [value.split("=", 1)[1] for value in args if value.startswith("--config=")]
+    files += [args[i + 1] for i, value in enumerate(args[:-1]) if value in ("--config", "-c")]
+    return f" (config: {', '.join(files)})" if files else ""
+
+
 class RefineCLI(LightningCLI):
     """LightningCLI for :class:`RefineModule` and :class:`RefineDataModule`; the resolved config is saved
     beside the logs of every run (Lightning's SaveConfigCallback)."""
+
+    def init_parser(self, **kwargs) -> LightningArgumentParser:
+        parser = super().init_parser(**kwargs)  # Lightning's parser with its --config option
+        parser.__class__ = _OneLineParser  # the same parser, whose error() prints one line
+        return parser
 
     def add_arguments_to_parser(self, parser) -> None:
         # One disparity range for the whole run: the network normalises by what the data produces.
@@ -247,5 +283,5 @@ def main(args: Sequence[str] | None = None, run: bool = True) -> RefineCLI:
                          # the optimiser is injected into RefineModule, not configured by the CLI
                          auto_configure_optimizers=False)
     except MirrorStereoError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {err}{_config_note(args)}", file=sys.stderr)
         raise SystemExit(2) from err

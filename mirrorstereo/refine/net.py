@@ -7,6 +7,10 @@ Input format (all float32, the rectified left view is the reference):
   :func:`mirrorstereo.match.fill_scanline_background`), 0 where there is no value at all.
 * ``valid``: (B, 1, H, W) in {0, 1}, 1 where the matcher measured the pixel (passed its checks), 0 where
   the value was filled or is missing.
+* ``error`` (only with ``error_input``): (B, 1, H, W) in [0, 1], the photometric error of ``disparity``
+  (:func:`mirrorstereo.match.refine_input.warp_error`: left view against the right view warped by it).
+
+The inputs of a network are named by :attr:`RefineNet.input_names`, as its ONNX inputs are.
 
 Output: (B, 1, H, W) px, dense. Per pixel the network predicts a *candidate* (the input plus a residual)
 and a *keep-logit*; :meth:`RefineNet.forward` returns the input where the logit is positive and the
@@ -82,10 +86,12 @@ class RefineNet(nn.Module):
         context_dilations: one residual block at 1/8 per entry, with that dilation.
         select: True: each output pixel is either the input or the candidate (hard choice by the
             keep-logit); False: a soft blend of the two.
+        error_input: True: a fourth input, the photometric error of the initial disparity.
     """
 
     def __init__(self, max_disparity_px: float = 64.0, channels: tuple[int, int, int] = (16, 24, 32),
-                 context_dilations: tuple[int, ...] = (1, 2, 4), select: bool = True) -> None:
+                 context_dilations: tuple[int, ...] = (1, 2, 4), select: bool = True,
+                 error_input: bool = False) -> None:
         super().__init__()
         check_positive(max_disparity_px, "max_disparity_px")
         if len(channels) != 3 or any(int(c) < 1 for c in channels):
@@ -95,9 +101,11 @@ class RefineNet(nn.Module):
         self.max_disparity_px = float(max_disparity_px)
         c1, c2, c3 = (int(c) for c in channels)
         self.init_args = {"max_disparity_px": self.max_disparity_px, "channels": [c1, c2, c3],
-                          "context_dilations": [int(d) for d in context_dilations], "select": bool(select)}
+                          "context_dilations": [int(d) for d in context_dilations], "select": bool(select),
+                          "error_input": bool(error_input)}
         self.select = bool(select)
-        inputs = 5  # RGB, normalised disparity, valid
+        self.error_input = bool(error_input)
+        inputs = 5 + self.error_input  # RGB, normalised disparity, valid (, photometric error)
         self.stem = nn.Sequential(_conv(inputs, c1, stride=2), _conv(c1, c1))
         self.down2 = nn.Sequential(_conv(c1, c2, stride=2), _conv(c2, c2))
         self.down3 = _conv(c2, c3, stride=2)
@@ -114,14 +122,21 @@ class RefineNet(nn.Module):
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
 
-    def parts(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor
-              ) -> tuple[torch.Tensor, torch.Tensor]:
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The inputs in call order (names of :mod:`mirrorstereo.match.refine_input` features)."""
+        return ("left", "disparity", "valid") + (("error",) if self.error_input else ())
+
+    def parts(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor,
+              error: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """The two outputs the network predicts (what training supervises).
 
         Args:
             left: (B, 3, H, W) float RGB in [0, 1].
             disparity: (B, 1, H, W) float px, the initialisation (0 where there is none).
             valid: (B, 1, H, W) float in {0, 1}, 1 where the matcher measured the pixel.
+            error: (B, 1, H, W) float in [0, 1], the photometric error; required with ``error_input``,
+                ignored without.
 
         Returns:
             candidate: (B, 1, H, W) float px, ``disparity`` plus the predicted residual.
@@ -132,12 +147,17 @@ class RefineNet(nn.Module):
             batch, _, height, width = left.shape
             check_shape(disparity, (batch, 1, height, width), "disparity")
             check_shape(valid, (batch, 1, height, width), "valid")
+            if self.error_input:
+                if error is None:
+                    raise ShapeError("error: this network takes the photometric error as a fourth input")
+                check_shape(error, (batch, 1, height, width), "error")
             if left.dtype != disparity.dtype or left.dtype != valid.dtype:
                 raise ShapeError(f"left, disparity, valid: expected one float dtype, got {left.dtype}, "
                                  f"{disparity.dtype}, {valid.dtype}")
         padder = InputPadder.like(left, STRIDE)
         scale = 1.0 / self.max_disparity_px
-        x = padder.pad(torch.cat([left, disparity * scale, valid], dim=1))
+        planes = [left, disparity * scale, valid] + ([error] if self.error_input else [])
+        x = padder.pad(torch.cat(planes, dim=1))
         half = self.stem(x)
         quarter = self.down2(half)
         eighth = self.context(self.down3(quarter))
@@ -147,19 +167,21 @@ class RefineNet(nn.Module):
         candidate = padder.unpad(x[:, 3:4] + residual) * self.max_disparity_px
         return candidate, padder.unpad(keep_logit)
 
-    def forward(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    def forward(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor,
+                error: torch.Tensor | None = None) -> torch.Tensor:
         """Refine ``disparity``.
 
         Args:
             left: (B, 3, H, W) float RGB in [0, 1].
             disparity: (B, 1, H, W) float px, the initialisation (0 where there is none).
             valid: (B, 1, H, W) float in {0, 1}, 1 where the matcher measured the pixel.
+            error: (B, 1, H, W) float in [0, 1] (only with ``error_input``).
 
         Returns:
             (B, 1, H, W) float px, dense: per pixel the input where ``keep_logit > 0``, else the
             candidate (``select``), or their blend by ``sigmoid(keep_logit)`` (not ``select``).
         """
-        candidate, keep_logit = self.parts(left, disparity, valid)
+        candidate, keep_logit = self.parts(left, disparity, valid, error)
         if self.select:
             return torch.where(keep_logit > 0, disparity, candidate)
         return candidate + torch.sigmoid(keep_logit) * (disparity - candidate)

@@ -94,3 +94,36 @@ def test_checkpoint_round_trip(net, tmp_path):
         load_refinenet(tmp_path / "other.ckpt")
     with pytest.raises(InputError, match="not found"):
         load_refinenet(tmp_path / "missing.ckpt")
+
+
+def test_error_input_network_exports_with_four_named_inputs(tmp_path):
+    torch.manual_seed(1)
+    model = RefineNet(32.0, (8, 16, 16), (1,), error_input=True)
+    for p in model.parameters():
+        p.data.normal_(0, 0.1)
+    model.eval()
+    path = export_onnx(model, tmp_path / "refine_dynamic.onnx", TRACED, dynamic=True)
+    assert [i.name for i in onnx.load(str(path)).graph.input] == ["left", "disparity", "valid", "error"]
+    assert parity(path, model, (75, 53)) < PARITY_PX
+    # the error plane is really read: changing it changes the output
+    inputs = example_inputs(TRACED, 32.0, seed=2, names=model.input_names)
+    with torch.no_grad():
+        base = model(*inputs)
+        changed = model(*inputs[:3], inputs[3] + 0.5)
+    assert float((base - changed).abs().max()) > 1e-3
+
+
+def test_weights_file_round_trip_and_bad_file(tmp_path):
+    from mirrorstereo.refine.export import load_weights, save_weights
+
+    model = RefineNet(24.0, (4, 8, 8), (1,), error_input=True)
+    path = save_weights(model, tmp_path / "refine.pt")
+    loaded = load_weights(path)
+    assert loaded.init_args == model.init_args
+    assert all(torch.equal(a, b) for a, b in zip(model.state_dict().values(), loaded.state_dict().values()))
+    (tmp_path / "junk.pt").write_bytes(b"not a torch file")
+    with pytest.raises(InputError, match="junk.pt"):
+        load_weights(tmp_path / "junk.pt")
+    torch.save({"format": "something else"}, tmp_path / "other.pt")
+    with pytest.raises(InputError, match="not a RefineNet weights file"):
+        load_weights(tmp_path / "other.pt")

@@ -43,11 +43,14 @@ def test_converter_conventions():
     left = np.zeros((4, 6, 3), np.uint8)
     left[0, 1] = (255, 0, 0)  # pure blue in BGR
     gt = np.arange(24, dtype=np.float32).reshape(4, 6)
-    item = RefineItem(left, gt + 1, gt > 5, gt, gt > 20)
+    right = np.roll(left, -1, axis=1)  # left x matches right x - 1
+    item = RefineItem(left, right, np.ones_like(gt), gt > 5, gt, gt > 20)
     sample = to_sample(item)
+    # d = 1 px is exact except where x - 1 leaves the view (column 0, spread 2 px by the 5 x 5 box)
+    assert sample.error.shape == (1, 4, 6) and float(sample.error[0, :, 3:].max()) == 0.0
     assert sample.left.shape == (3, 4, 6) and sample.left.dtype == torch.float32
     assert sample.left[:, 0, 1].tolist() == [0.0, 0.0, 1.0]  # RGB in [0, 1]: blue is the last channel
-    assert sample.disparity.shape == (1, 4, 6) and float(sample.disparity[0, 1, 2]) == 9.0  # (row, col)
+    assert sample.disparity.shape == (1, 4, 6) and float(sample.disparity[0, 1, 2]) == 1.0
     assert sample.valid.dtype == torch.float32 and set(sample.valid.unique().tolist()) == {0.0, 1.0}
     assert sample.occluded.dtype == torch.bool
 
@@ -72,3 +75,37 @@ def test_bad_settings_raise_config_errors():
         _dataset(fill="bilateral")
     with pytest.raises(ConfigError):
         _dataset(length=0)
+
+
+@pytest.fixture
+def default_rig_chain(monkeypatch):
+    """Rig pairs through the session's calibrated default rig (the data module's own chain calibrates
+    from other boards, ~30 s more: the pairs' logic is the same)."""
+    from mirrorstereo.refine import data
+    from tests.conftest import calibrated_chain
+
+    rig, calib, pose, _, rectifier = calibrated_chain("default")
+    monkeypatch.setattr(data, "_rig_chain", lambda name: (rig, calib, rectifier, pose))
+    return calib
+
+
+def test_rig_pairs_mix_in_by_fraction_and_are_cropped_with_trusted_truth(default_rig_chain):
+    from mirrorstereo.refine.data import rig_item
+
+    size = (128, 96)
+    matcher = MatcherConfig(name="sgm", max_disparity_px=64)
+    mixed = PairDataset(0, 6, size, 64, matcher, rig="default", rig_fraction=0.5)
+    fast = PairDataset(0, 6, size, 64, matcher)
+    same = [np.array_equal(mixed.item(i).left_bgr, fast.item(i).left_bgr) for i in range(6)]
+    assert 0 < sum(same) < 6  # some items are rig pairs, the others the very fast pairs of their seed
+    rig_index = same.index(False)
+    a, b = rig_item(rig_index, "default", size), rig_item(rig_index, "default", size)
+    assert np.array_equal(a.left_bgr, b.left_bgr) and np.array_equal(a.disparity_px, b.disparity_px, equal_nan=True)
+    assert a.disparity_px.shape == size[::-1] and a.left_bgr.shape == size[::-1] + (3,)
+    # the chosen window is mostly trusted truth; untrusted truth and nothing-there are NaN, never 0
+    assert np.isfinite(a.disparity_px).mean() > 0.5
+    assert np.all(a.disparity_px[np.isfinite(a.disparity_px)] > 0)
+    # the cache key separates mixed data from fast-only data
+    assert mixed.cache_key() != fast.cache_key()
+    with pytest.raises(ConfigError, match="rig_fraction"):
+        PairDataset(0, 6, size, 64, matcher, rig=None, rig_fraction=0.5)

@@ -1,4 +1,6 @@
-"""``python -m export refine CHECKPOINT --out DIR [--size 320x240] [--int8]``: RefineNet to ONNX.
+"""``python -m export refine CHECKPOINT --out DIR [--size 320x240] [--int8]``: RefineNet to ONNX;
+``python -m export bundle CKPT --calib rig-calib.yaml --out DIR [--int8]``: a deployable bundle
+(:func:`mirrorstereo.refine.export.export_bundle`).
 
 Writes ``refine.onnx`` (static, batch 1 at --size) and ``refine_dynamic.onnx`` (any batch and size),
 prints the torch/onnxruntime parity of each; --int8 adds ``refine_int8.onnx`` (static QDQ quantisation
@@ -29,13 +31,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     refine.add_argument("--int8", action="store_true", help="also write refine_int8.onnx (static INT8)")
     refine.add_argument("--trusted", action="store_true",
                         help="allow pickled objects in the checkpoint (only for files you trust)")
+    bundle = commands.add_parser("bundle", help="checkpoint or refine.pt + rig calibration -> deployable bundle")
+    bundle.add_argument("checkpoint", help="a RefineModule checkpoint (.ckpt) or a refine.pt weights file")
+    bundle.add_argument("--calib", required=True, help="rig calibration file (rig-calib.yaml)")
+    bundle.add_argument("--out", required=True, help="bundle folder (replaced as a whole at the end)")
+    bundle.add_argument("--int8", action="store_true", help="also write refine_int8.onnx (from the dynamic model)")
+    bundle.add_argument("--fill", choices=["scanline", "wls", "none"], default="scanline",
+                        help="hole filling before refinement, as in training (default scanline)")
+    bundle.add_argument("--near-mm", type=float, default=400.0,
+                        help="nearest depth of the rig's disparity range, mm (default 400)")
+    bundle.add_argument("--scale", type=float, default=1.0,
+                        help="rectified size against the calibration's, e.g. 0.5 for a half-resolution bundle")
+    bundle.add_argument("--train-config", default=None,
+                        help="the training config (configs/train/NAME.yaml): its data.matcher settings and fill are "
+                             "used, with the disparity range of the rig")
+    bundle.add_argument("--trusted", action="store_true",
+                        help="allow pickled objects in the checkpoint (only for files you trust)")
     args = parser.parse_args(argv)
+    if args.command == "bundle":
+        return _bundle(args)
     from mirrorstereo.refine.export import export_refine, quantize_int8, simulated_calibration
 
     try:
         result = export_refine(args.checkpoint, args.out, args.size, trusted=args.trusted)
         if args.int8:
-            calibration = simulated_calibration(args.size, result["max_disparity_px"])
+            calibration = simulated_calibration(args.size, result["max_disparity_px"], names=result["input_names"])
             result["int8"] = quantize_int8(result["static"], result["static"].with_name("refine_int8.onnx"),
                                            calibration)
     except MirrorStereoError as err:
@@ -43,6 +63,42 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     for key, value in result.items():
         print(f"{key}: {value:.2e}" if key in ("static_parity_px", "dynamic_parity_px") else f"{key}: {value}")
+    return 0
+
+
+def _training_matcher(args: argparse.Namespace):
+    """The matcher and fill of a training config, over the bundle rig's disparity range."""
+    import dataclasses
+
+    from mirrorstereo.check import ConfigError
+    from mirrorstereo.config import from_mapping
+    from mirrorstereo.io.yamlio import load_yaml
+    from mirrorstereo.match import MatcherConfig
+    from mirrorstereo.recon import max_disparity_px
+    from mirrorstereo.rig.calibration import load_calibration
+
+    data = load_yaml(args.train_config)
+    settings = data.get("data", {}) if isinstance(data, dict) else {}
+    if not isinstance(settings.get("matcher"), dict):
+        raise ConfigError(f"{args.train_config}: data.matcher: expected the matcher settings the model was trained on")
+    matcher = from_mapping(MatcherConfig, settings["matcher"], str(args.train_config), "data.matcher")
+    calib = load_calibration(args.calib)
+    if args.scale != 1.0:
+        calib = calib.rescaled(args.scale)
+    matcher = dataclasses.replace(matcher, max_disparity_px=max_disparity_px(calib, args.near_mm))
+    return matcher, settings.get("fill", args.fill)
+
+
+def _bundle(args: argparse.Namespace) -> int:
+    from mirrorstereo.refine.export import export_bundle
+
+    try:
+        matcher, fill = _training_matcher(args) if args.train_config else (None, args.fill)
+        export_bundle(args.checkpoint, args.calib, args.out, int8=args.int8, matcher=matcher, fill=fill,
+                      near_mm=args.near_mm, trusted=args.trusted, log=print, scale=args.scale)
+    except MirrorStereoError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from mirrorstereo import __version__
 from mirrorstereo.check import InputError, MirrorStereoError
+from mirrorstereo.io.atomic import check_writable
 
 EXIT_ERROR = 2
 
@@ -41,6 +42,7 @@ def cmd_render(args: argparse.Namespace) -> None:
 
     from mirrorstereo.config import resolve_config
 
+    check_writable(args.out, folder=True)
     rig = _load_rig(args.rig)
     scene = load_scene(resolve_config(args.scene, "scene"))
     frame = render(rig, scene, RenderOptions(supersample=args.supersample, noise_sigma=args.noise, seed=args.seed))
@@ -57,6 +59,7 @@ def cmd_render_boards(args: argparse.Namespace) -> None:
     from mirrorstereo.io import write_image
     from mirrorstereo.sim.board import BoardSpec, render_boards
 
+    check_writable(args.out, folder=True)
     rig = _load_rig(args.rig)
     board = BoardSpec(corners=args.board, square_mm=args.square_mm)
     out = Path(args.out)
@@ -70,6 +73,7 @@ def cmd_calibrate(args: argparse.Namespace) -> None:
     from mirrorstereo.io import read_image
     from mirrorstereo.rig.calibration import save_calibration
 
+    check_writable(args.out)
     paths = [Path(p) for p in args.images]
     frames = [read_image(p) for p in paths]
     options = CalibrationOptions(board_corners=args.board, square_mm=args.square_mm, model=args.model,
@@ -104,6 +108,7 @@ def _calibrated_frame(frame_path: str, calib_path: str):
 def cmd_rectify(args: argparse.Namespace) -> None:
     from mirrorstereo.rectify import write_rectified
 
+    check_writable(args.out, folder=True)
     calib, frame = _calibrated_frame(args.frame, args.calib)
     written = write_rectified(frame, calib, Path(args.out))
     print("wrote " + ", ".join(str(p) for p in written))
@@ -125,47 +130,163 @@ def _matcher(name: str, max_disparity: int):
         raise InputError(f"matcher settings: {err}") from None
 
 
+def _bundle_or_none(path: str | None, no_refine: bool = False, needed: bool = False):
+    """The bundle at ``path`` (None: the shipped one), or None with a printed warning where the shipped
+    bundle is missing (an explicit ``--bundle`` must exist)."""
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+
+    if path is not None:
+        return Bundle.load(path)
+    if (DEFAULT_BUNDLE / "bundle.json").is_file():
+        return Bundle.load(DEFAULT_BUNDLE)
+    if needed:
+        raise InputError(f"{DEFAULT_BUNDLE}: no shipped bundle; give --bundle DIR (or --calib)")
+    if not no_refine:
+        print(f"warning: no bundle at {DEFAULT_BUNDLE} (the shipped model is not written yet): classical result, "
+              f"no refinement", flush=True)
+    return None
+
+
 def cmd_disparity(args: argparse.Namespace) -> None:
     from mirrorstereo.io import read_image, write_pfm
-    from mirrorstereo.match import match
+    from mirrorstereo.match import fill_holes, match
 
+    check_writable(args.out)
     left, right = read_image(args.left), read_image(args.right)
     if left.shape != right.shape:
         raise InputError(f"{args.right}: {right.shape[1]}x{right.shape[0]} px does not match {args.left}'s "
                          f"{left.shape[1]}x{left.shape[0]}")
     config = _matcher(args.matcher, args.max_disparity)
+    bundle = None if args.no_refine else _bundle_or_none(args.bundle)
+    refiner = None if bundle is None else bundle.refiner("dynamic")
     t0 = time.perf_counter()
     result = match(left, right, config)
     seconds = time.perf_counter() - t0
+    density = 100 * result.valid.mean()
+    if refiner is not None:
+        t1 = time.perf_counter()
+        refined = refiner(left, right, result, fill_holes(result, left, bundle.fill))
+        refine_s = time.perf_counter() - t1
+        write_pfm(args.out, np.where(np.isfinite(refined), refined, np.inf).astype(np.float32))
+        print(f"{args.matcher}: {density:.1f} % of pixels measured ({seconds:.2f} s); refined with {refiner.name} "
+              f"({refine_s:.2f} s, dense); wrote {args.out}")
+        return
     # Middlebury's convention: inf where there is no value
     write_pfm(args.out, np.where(result.valid, result.disparity_px, np.inf).astype(np.float32))
-    print(f"{args.matcher}: {100 * result.valid.mean():.1f} % of pixels have a disparity ({seconds:.2f} s); "
-          f"wrote {args.out} (classical result: the learned refinement is not built yet)")
+    reason = "--no-refine" if args.no_refine else "no bundle"
+    print(f"{args.matcher}: {density:.1f} % of pixels have a disparity ({seconds:.2f} s); "
+          f"wrote {args.out} (classical result, not refined: {reason})")
+
+
+class _Setup:
+    """What ``reconstruct`` and ``stream`` run with: calibration, rectifier, matcher, refiner, bundle."""
+
+    def __init__(self, args: argparse.Namespace, needed: bool) -> None:
+        from mirrorstereo.recon import max_disparity_px
+        from mirrorstereo.rig.calibration import load_calibration
+        from mirrorstereo.runtime.bundle import CALIBRATION_FILE, sha256_file
+
+        bundle = _bundle_or_none(args.bundle, args.no_refine, needed=needed and args.calib is None)
+        if bundle is None and args.calib is None:
+            raise InputError("no calibration: give --calib FILE or --bundle DIR")
+        self.bundle = bundle
+        self.calib_path = args.calib or str(bundle.root / CALIBRATION_FILE)
+        self.calib = load_calibration(self.calib_path)
+        # the bundle's maps and matcher belong to its own calibration; another one is rectified by torch
+        own = bundle is not None and (args.calib is None or sha256_file(args.calib) == sha256_file(
+            bundle.root / CALIBRATION_FILE))
+        self.rectifier = bundle.rectifier if own else None
+        if own and args.matcher is None and args.max_disparity is None:
+            self.matcher = bundle.matcher
+        else:
+            max_d = args.max_disparity or max_disparity_px(self.calib, args.near_mm)
+            self.matcher = _matcher(args.matcher or "sgm", max_d)
+        self.refiner = None
+        if bundle is not None and not args.no_refine:
+            self.refiner = bundle.refiner("auto", tuple(self.calib.rectified_size))
+        self.fill = bundle.fill if bundle is not None else "scanline"
+        if self.refiner is not None:
+            self.refinement = f"applied ({self.refiner.name})"
+        else:
+            self.refinement = "not applied (" + ("--no-refine" if args.no_refine else "no bundle") + ")"
+
+    def report(self) -> dict:
+        return {"calibration": str(self.calib_path), "matcher": self.matcher.name,
+                "max_disparity_px": self.matcher.max_disparity_px,
+                "bundle": None if self.bundle is None else str(self.bundle.root),
+                "refine_model": None if self.refiner is None else self.refiner.name}
 
 
 def cmd_reconstruct(args: argparse.Namespace) -> None:
-    from mirrorstereo.recon import max_disparity_px, reconstruct_frame
+    from mirrorstereo.recon import reconstruct_frame
     from mirrorstereo.recon.report import write_reconstruction
 
-    calib, frame = _calibrated_frame(args.frame, args.calib)
+    setup = _Setup(args, needed=False)
+    calib, frame = _calibrated_frame(args.frame, setup.calib_path)
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: cannot write the outputs there, it is a file")
+    check_writable(out, folder=True)
     rig = _load_rig(args.rig) if args.depth_model == "mirror" else None
-    max_d = args.max_disparity or max_disparity_px(calib, args.near_mm)
-    matcher = _matcher(args.matcher, max_d)
-    print(f"reconstruct: {args.frame} ({frame.shape[1]}x{frame.shape[0]}), matcher {args.matcher}, disparity 0..{max_d} px, "
-          f"depth model {args.depth_model}", flush=True)
-    result = reconstruct_frame(frame, calib, matcher, rig=rig, depth_model=args.depth_model)
+    matcher = setup.matcher
+    print(f"reconstruct: {args.frame} ({frame.shape[1]}x{frame.shape[0]}), matcher {matcher.name}, disparity "
+          f"0..{matcher.max_disparity_px} px, depth model {args.depth_model}, refinement {setup.refinement}", flush=True)
+    result = reconstruct_frame(frame, calib, matcher, setup.rectifier, rig=rig, depth_model=args.depth_model,
+                               refine=setup.refiner, fill=setup.fill)
     for stage, seconds in result.timings_s.items():
         print(f"  {stage:<10} {1e3 * seconds:8.1f} ms")
     for message in result.warnings:
         print(f"warning: {message}")
-    written = write_reconstruction(result, out, calib.disparity_offset_px,
-                                   {"frame": str(args.frame), "calibration": str(args.calib),
-                                    "matcher": args.matcher, "max_disparity_px": max_d})
-    print(f"{len(result.cloud)} points, {len(result.objects)} objects; wrote {len(written)} files to {out}")
+    written = write_reconstruction(result, out, calib.disparity_offset_px, {"frame": str(args.frame), **setup.report()})
+    print(f"{len(result.cloud)} points, {len(result.objects)} objects, refined: {'yes' if result.refined else 'no'}; "
+          f"wrote {len(written)} files to {out}")
     print_objects(result.objects)
+
+
+def cmd_stream(args: argparse.Namespace) -> None:
+    from mirrorstereo.recon import reconstruct_frame
+    from mirrorstereo.recon.report import report_dict, write_reconstruction
+    from mirrorstereo.runtime.pipeline import read_frames
+
+    setup = _Setup(args, needed=True)
+    calib = setup.calib
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and not out.is_dir():
+        raise InputError(f"{out}: cannot write the outputs there, it is a file")
+    print(f"stream: {args.source}, matcher {setup.matcher.name} 0..{setup.matcher.max_disparity_px} px, refinement "
+          f"{setup.refinement}", flush=True)
+    times, rows = [], []
+    t_start = time.perf_counter()
+    w, h = calib.frame_size
+    for name, frame in read_frames(args.source, args.limit):
+        if frame.shape[:2] != (h, w):
+            raise InputError(f"{args.source}: {name}: frame is {frame.shape[1]}x{frame.shape[0]} px but the "
+                             f"calibration {setup.calib_path} expects {w}x{h}")
+        t0 = time.perf_counter()
+        result = reconstruct_frame(frame, calib, setup.matcher, setup.rectifier, refine=setup.refiner,
+                                   fill=setup.fill)
+        times.append(time.perf_counter() - t0)
+        rows.append({"frame": name, "seconds": round(times[-1], 4), **report_dict(result)})
+        if out is not None:
+            write_reconstruction(result, out / Path(name).stem, calib.disparity_offset_px,
+                                 {"frame": name, **setup.report()})
+        if len(times) % args.every == 0:
+            recent = times[-args.every:]
+            print(f"  {len(times):>6} frames: {len(recent) / sum(recent):6.1f} fps over the last {len(recent)}, "
+                  f"{len(result.objects)} objects in {name}", flush=True)
+    if not times:
+        raise InputError(f"{args.source}: no frames")
+    wall = time.perf_counter() - t_start
+    median = float(np.median(times))
+    print(f"{len(times)} frames: median {1e3 * median:.1f} ms per frame ({1 / median:.1f} fps), "
+          f"{len(times) / wall:.1f} fps overall including reading{' and writing' if out else ''}; "
+          f"refined: {'yes' if setup.refiner is not None else 'no'}")
+    if out is not None:
+        from mirrorstereo.io.atomic import atomic_write_text
+        import json
+
+        summary = {"source": str(args.source), **setup.report(), "refined": setup.refiner is not None,
+                   "frames": len(times), "median_s": median, "overall_fps": len(times) / wall, "per_frame": rows}
+        atomic_write_text(out / "stream.json", json.dumps(summary, indent=2))
+        print(f"wrote {len(times)} reconstructions and stream.json to {out}")
 
 
 def cmd_calib_check(args: argparse.Namespace) -> None:
@@ -187,8 +308,23 @@ def cmd_demo(args: argparse.Namespace) -> None:
     from mirrorstereo.config import resolve_config
     from mirrorstereo.eval.demo import run_demo
 
-    run_demo(_load_rig(args.rig), resolve_config(args.scene, "scene"), Path(args.out) if args.out else None,
-             matcher=args.matcher, depth_model=args.depth_model)
+    from mirrorstereo.sim.scene import load_scene
+
+    if args.out:
+        check_writable(args.out, folder=True)
+    rig = _load_rig(args.rig)
+    load_scene(resolve_config(args.scene, "scene"))  # a bad scene fails now, not after the calibration
+    bundle = None if args.no_refine else _bundle_or_none(args.bundle)
+    run_demo(rig, resolve_config(args.scene, "scene"), Path(args.out) if args.out else None,
+             matcher=args.matcher, depth_model=args.depth_model, bundle=bundle)
+
+
+def cmd_ablate(args: argparse.Namespace) -> None:
+    from mirrorstereo.eval.ablate import load_ablation_config, run_ablation
+
+    result = run_ablation(load_ablation_config(args.config), Path(args.out), progress=not args.no_progress, log=print)
+    print(f"{len(result.rows)} cells ({result.computed} computed, {result.reused} reused): "
+          f"{Path(args.out) / 'results.md'}")
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
@@ -196,6 +332,48 @@ def cmd_bench(args: argparse.Namespace) -> None:
 
     if args.what == "sim":
         bench_sim(_load_rig(args.rig), repeats=args.repeats)
+    elif args.what == "pipeline":
+        from mirrorstereo.eval.bench import bench_pipeline
+
+        bench_pipeline(args.bundle, size=args.size, repeats=args.repeats, threads=args.threads,
+                       json_path=args.json, rig=_load_rig(args.rig))
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH such as 320x240, got {text!r}") from None
+    if width < 1 or height < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive WxH, got {text!r}")
+    return width, height
+
+
+def _refine_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--bundle", default=None, help=f"{what}: a bundle folder (default: the shipped bundle, "
+                                                  "mirrorstereo/models/default)")
+    p.add_argument("--no-refine", action="store_true", help="the classical result, without the learned refinement")
+
+
+def _calibration_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--calib", default=None, help="calibration file from `mirrorstereo calibrate` (default: the "
+                                                 "bundle's)")
+    _refine_arguments(p, "rectification maps, matcher settings and refine model")
+    p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default=None,
+                   help="default: the bundle's, else sgm")
+    p.add_argument("--max-disparity", type=int, default=None,
+                   help="disparity search range, px (default: the bundle's, else from --near-mm and the calibration)")
+    p.add_argument("--near-mm", type=float, default=400.0, help="nearest depth to search, mm (default 400)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -244,19 +422,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-disparity", type=int, required=True, help="disparity search range, px")
     p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default="sgm")
     p.add_argument("--out", required=True, help="PFM file to write")
+    _refine_arguments(p, "refine with the bundle's dynamic model")
     p.set_defaults(func=cmd_disparity)
 
     p = sub.add_parser("reconstruct", help="one raw frame -> coloured point cloud and per-object measurements")
     p.add_argument("frame")
-    p.add_argument("--calib", required=True, help="calibration file from `mirrorstereo calibrate`")
+    _calibration_arguments(p)
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default="sgm")
-    p.add_argument("--max-disparity", type=int, default=None,
-                   help="disparity search range, px (default: from --near-mm and the calibration)")
-    p.add_argument("--near-mm", type=float, default=400.0, help="nearest depth to search, mm (default 400)")
     p.add_argument("--depth-model", choices=["pinhole", "mirror"], default="pinhole")
     p.add_argument("--rig", default="default", help="rig spec for --depth-model mirror (default: default)")
     p.set_defaults(func=cmd_reconstruct)
+
+    p = sub.add_parser("stream", help="reconstruct every frame of a folder or video, printing frames per second")
+    p.add_argument("source", help="a folder of raw frames (sorted by name) or a video file")
+    _calibration_arguments(p)
+    p.add_argument("--out", default=None, help="folder for one reconstruction per frame and stream.json")
+    p.add_argument("--limit", type=int, default=None, help="stop after N frames")
+    p.add_argument("--every", type=_positive_int, default=10, help="a progress line every N frames (default 10)")
+    p.set_defaults(func=cmd_stream)
 
     p = sub.add_parser("demo", help="the whole job on the shipped rig and scene, against the simulator's truth")
     p.add_argument("--rig", default="default")
@@ -264,6 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default="sgm")
     p.add_argument("--depth-model", choices=["pinhole", "mirror"], default="pinhole")
     p.add_argument("--out", default=None, help="folder for the outputs (default: print only)")
+    _refine_arguments(p, "refine with the bundle's model")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("calib-check", help="calibrate rendered boards and measure on held-out boards")
@@ -273,11 +457,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--held-out", type=int, default=8, help="held-out boards (default 8)")
     p.set_defaults(func=cmd_calib_check)
 
-    p = sub.add_parser("bench", help="speed benchmarks (medians)")
-    p.add_argument("what", choices=["sim"])
+    p = sub.add_parser("bench", help="speed benchmarks (medians): the simulator, or the edge pipeline stage by stage")
+    p.add_argument("what", choices=["sim", "pipeline"])
     p.add_argument("--rig", default="default")
-    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--repeats", type=_positive_int, default=20)
+    p.add_argument("--bundle", default=None, help="pipeline: bundle folder (default: the shipped one, else a "
+                                                  "temporary bundle of an untrained RefineNet)")
+    p.add_argument("--size", type=_size, default=(320, 240), help="pipeline: second size WxH for match and refine "
+                                                                  "(default 320x240)")
+    p.add_argument("--threads", type=_positive_int, default=2, help="pipeline: threads (default 2)")
+    p.add_argument("--json", default=None, help="pipeline: also write the figures to this JSON file")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("ablate", help="matchers x post-processing x datasets: results.csv/.md, figure.png")
+    p.add_argument("--config", required=True, help="ablation config, e.g. configs/ablation/default.yaml")
+    p.add_argument("--out", required=True, help="output folder; a rerun into it reuses the finished cells")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_ablate)
     return parser
 
 

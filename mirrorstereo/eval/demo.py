@@ -97,8 +97,12 @@ def true_measurements(rig: RigSpec, scene, truth, sim_calib: SimulatedCalibratio
 
 
 def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: str = "sgm",
-             depth_model: str = "pinhole", log=print) -> dict:
-    """Render the scene, calibrate (cached), reconstruct, and put the measurements beside the truth."""
+             depth_model: str = "pinhole", log=print, bundle=None) -> dict:
+    """Render the scene, calibrate (cached), reconstruct, and put the measurements beside the truth.
+
+    ``bundle`` (a :class:`~mirrorstereo.runtime.bundle.Bundle`) supplies the learned refinement and its hole
+    filling; None gives the classical result. The figures say which (``refined``).
+    """
     from mirrorstereo.eval.metrics import bad, density, epe
     from mirrorstereo.eval.truth import rectified_truth
     from mirrorstereo.match import MatcherConfig
@@ -118,18 +122,22 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
     rectifier = RemapRectifier(*maps, frame_size=calib.frame_size)
     near = rig.working_range_mm[0] + rig.edge_distance_mm
     config = MatcherConfig(name=matcher, max_disparity_px=max_disparity_px(calib, near))
-    result = reconstruct_frame(frame.image, calib, config, rectifier, rig=rig, depth_model=depth_model)
+    refiner = None if bundle is None else bundle.refiner("auto", tuple(calib.rectified_size))
+    log(f"refinement: {'applied (' + refiner.name + ')' if refiner is not None else 'not applied (classical result)'}")
+    result = reconstruct_frame(frame.image, calib, config, rectifier, rig=rig, depth_model=depth_model,
+                               refine=refiner, fill=bundle.fill if bundle is not None else "scanline")
     for stage, seconds in result.timings_s.items():
         log(f"{stage}: {1e3 * seconds:.1f} ms")
     truth = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], sim_calib.pose)
     d = result.disparity
     figures = {
+        "refined": result.refined,
         "epe_px": epe(d.disparity_px, truth.disparity_px, d.valid),
         "bad2_valid_pct": bad(d.disparity_px, truth.disparity_px, d.valid, 2.0, holes="skip"),
         "density_pct": density(d.valid, np.isfinite(truth.disparity_px)),
     }
-    log(f"disparity vs truth: EPE {figures['epe_px']:.2f} px, bad-2 {figures['bad2_valid_pct']:.1f} % "
-        f"(valid pixels), density {figures['density_pct']:.1f} %")
+    log(f"disparity vs truth{' (refined)' if result.refined else ''}: EPE {figures['epe_px']:.2f} px, bad-2 "
+        f"{figures['bad2_valid_pct']:.1f} % (valid pixels), density {figures['density_pct']:.1f} %")
     true_objects = {o.label: o for o in true_measurements(rig, scene, truth, sim_calib, maps)}
     rows = []
     log(f"{'object':>6} {'distance mm':>18} {'area mm2':>20} {'volume mm3':>24}   (measured / truth)")

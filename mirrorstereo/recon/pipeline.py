@@ -1,4 +1,8 @@
-"""One raw frame to a reconstruction: rectify -> match -> segment -> depth -> point cloud -> measurements.
+"""One raw frame to a reconstruction: rectify -> match [-> hole fill -> refine] -> segment -> depth -> point
+cloud -> measurements.
+
+The refinement is optional and injected: any callable ``(left, right, measured, filled) -> (h, w) float32 px``,
+e.g. :class:`mirrorstereo.runtime.bundle.Refiner` (onnxruntime, no torch).
 
 This is the library half of ``mirrorstereo reconstruct``: the command parses its arguments, calls
 :func:`reconstruct_frame` and writes what comes back.
@@ -33,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
-from mirrorstereo.match import Disparity, MatcherConfig, match
+from mirrorstereo.match import Disparity, MatcherConfig, fill_holes, match
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
 from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects
 from mirrorstereo.rig.calibration import RigCalibration
@@ -41,6 +45,8 @@ from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.segment import WatershedConfig, segment_objects, view_data_mask
 
 Rectifier = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+# (left_bgr, right_bgr, measured, filled) -> (h, w) float32 refined disparity, px (matched convention)
+Refine = Callable[[np.ndarray, np.ndarray, Disparity, Disparity], np.ndarray]
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,7 +55,8 @@ class Reconstruction:
 
     Attributes:
         left_bgr, right_bgr: (h, w, 3) uint8 BGR rectified views.
-        disparity: the matcher's left disparity (matched convention: true = matched + offset).
+        disparity: the left disparity the depth comes from (matched convention: true = matched + offset):
+            the refined one, dense over the view's data, when ``refined``, else the matcher's.
         labels: (h, w) int32: -1 no data, 0 background, 1..N objects.
         depth_mm: (h, w) float32 Z in the rectified left camera frame, mm; NaN where no valid disparity.
         background_depth_mm: (h, w) float32 depth of the fitted background surface, mm, or None where none
@@ -57,8 +64,10 @@ class Reconstruction:
         cloud: every point with a depth, coloured from the left view, with its label.
         objects: one measurement per object, in label order.
         depth_model: ``pinhole`` or ``mirror``.
-        timings_s: seconds per stage (rectify, match, segment, depth, measure), read-only.
+        timings_s: seconds per stage (rectify, match, [fill, refine,] segment, depth, measure), read-only.
         warnings: messages about the result (also issued through :func:`warnings.warn`).
+        refined: whether the learned refinement was applied.
+        measured: the matcher's own disparity (before hole filling and refinement).
     """
 
     left_bgr: np.ndarray
@@ -72,6 +81,8 @@ class Reconstruction:
     depth_model: DepthModel
     timings_s: Mapping[str, float]
     warnings: tuple[str, ...] = ()
+    refined: bool = False
+    measured: Disparity | None = None
 
 
 @functools.lru_cache(maxsize=2)
@@ -97,7 +108,8 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
                       rectifier: Rectifier | None = None, rig: RigSpec | None = None, *,
                       depth_model: DepthModel = "pinhole", segmentation: WatershedConfig = WatershedConfig(),
                       measure: MeasureConfig = MeasureConfig(),
-                      background_frame_bgr: np.ndarray | None = None) -> Reconstruction:
+                      background_frame_bgr: np.ndarray | None = None, refine: Refine | None = None,
+                      fill: str = "scanline", objects: bool = True) -> Reconstruction:
     """Reconstruct one raw frame of the rig.
 
     Args:
@@ -112,6 +124,11 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         segmentation: watershed settings.
         measure: measurement settings.
         background_frame_bgr: optional raw frame of the empty rig (same size), which helps segmentation.
+        refine: optional learned refinement (see :data:`Refine`); None keeps the classical disparity.
+        fill: hole filling before ``refine`` (``scanline``, ``wls``, ``none``: the one the model was trained
+            with); unused without ``refine``.
+        objects: False: stop at the dense disparity and the point cloud (no segmentation, no
+            measurements; ``labels`` is 0 wherever the view has data): the edge runtime's fast path.
 
     Returns:
         :class:`Reconstruction`. A frame without any valid disparity (all black, textureless) gives an
@@ -142,25 +159,43 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         data &= rectifier.valid_masks()[0]
     lap("rectify")
 
-    disparity = match(left, right, matcher)
+    measured = match(left, right, matcher)
     lap("match")
+    disparity = measured
+    if refine is not None:
+        filled = fill_holes(measured, left, fill)
+        lap("fill")
+        refined_px = np.asarray(refine(left, right, measured, filled), dtype=np.float32)
+        check_shape(refined_px, measured.shape, "refined disparity")
+        # dense wherever the view has data (outside it the network saw only zeros) and the value lies in the
+        # matcher's search range (a network's extrapolation beyond it is no measurement)
+        in_range = (np.isfinite(refined_px) & (refined_px >= matcher.min_disparity_px)
+                    & (refined_px <= matcher.max_disparity_px))
+        disparity = Disparity(np.where(in_range, refined_px, 0.0).astype(np.float32), in_range & data)
+        lap("refine")
 
-    seg = segment_objects(left, disparity, segmentation, data_mask=data, background_bgr=background_left)
-    lap("segment")
+    if objects:
+        seg = segment_objects(left, disparity, segmentation, data_mask=data, background_bgr=background_left)
+        labels, background = seg.labels, seg.background
+        lap("segment")
+    else:
+        labels, background = np.where(data, 0, -1).astype(np.int32), None
 
     valid = disparity.valid & data
     depth = depth_from_disparity(disparity.disparity_px, valid, calib, depth_model, rig)
     background_depth = None
-    if seg.background is not None:
-        surface = seg.background.evaluate(depth.shape)
+    if background is not None:
+        surface = background.evaluate(depth.shape)
         background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
     points = points_from_depth(depth, calib)
-    cloud = point_cloud(points, left, seg.labels)
+    cloud = point_cloud(points, left, labels)
     lap("depth")
 
-    P = calib.left.P_rect
-    objects = measure_objects(points, seg.labels, (P[0, 0], P[1, 1]), background_depth, measure)
-    lap("measure")
+    measurements: tuple = ()
+    if objects:
+        P = calib.left.P_rect
+        measurements = measure_objects(points, labels, (P[0, 0], P[1, 1]), background_depth, measure)
+        lap("measure")
 
     if not np.any(valid):
         messages.append("no valid disparity: an all-black or textureless frame, or a disparity range that "
@@ -169,5 +204,6 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         messages.append("no pixel has a positive true disparity: the point cloud is empty")
     for message in messages:
         warnings.warn(message, RuntimeWarning, stacklevel=2)
-    return Reconstruction(left, right, disparity, seg.labels, depth, background_depth, cloud, objects,
-                          depth_model, types.MappingProxyType(timings), tuple(messages))
+    return Reconstruction(left, right, disparity, labels, depth, background_depth, cloud, measurements,
+                          depth_model, types.MappingProxyType(timings), tuple(messages), refine is not None,
+                          measured)

@@ -4,7 +4,8 @@ Every file is first written into a hidden staging folder beside the outputs and 
 all of them are complete, so an interrupted or failed run leaves the folder as it was.
 
 Outputs: ``cloud.ply`` (binary, coloured), ``object_<k>.ply`` per object, ``disparity.pfm`` (Middlebury
-convention, inf where no value) and ``disparity.png`` (16-bit, x256, 0 = none) of the matched disparity,
+convention, inf where no value) and ``disparity.png`` (16-bit, x256, 0 = none) of the disparity the depth
+came from (the refined one where ``report.json``'s ``refined`` is true, else the matcher's),
 ``disparity_preview.png``, ``depth_preview.png``, ``cloud_views.png`` (the cloud from three viewpoints)
 and ``report.json`` (measurements, timings, settings).
 """
@@ -39,7 +40,9 @@ def report_dict(result: Reconstruction, extra: dict | None = None) -> dict:
         "depth_model": result.depth_model,
         "volume_method": "closed against the fitted background surface behind each object",
         "rectified_size": [int(result.left_bgr.shape[1]), int(result.left_bgr.shape[0])],
+        "refined": bool(result.refined),
         "disparity_density_pct": round(100.0 * float(valid.mean()), 2),
+        "measured_density_pct": round(100.0 * float((result.measured or result.disparity).valid.mean()), 2),
         "points": len(result.cloud),
         "objects": objects,
         "timings_s": {k: round(float(v), 4) for k, v in result.timings_s.items()},

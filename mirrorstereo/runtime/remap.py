@@ -53,6 +53,7 @@ class RemapRectifier:
         if self.left[0].shape != self.right[0].shape:
             raise InputError(f"right maps: expected shape {self.left[0].shape} (as the left maps), "
                              f"got {self.right[0].shape}")
+        self._valid: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def rectified_size(self) -> tuple[int, int]:
@@ -61,9 +62,15 @@ class RemapRectifier:
         return w, h
 
     def valid_masks(self) -> tuple[np.ndarray, np.ndarray]:
-        """(left_valid, right_valid): (h, w) bool, True where the source lies inside the frame."""
-        w, h = self.frame_size
-        return tuple((mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1) for mx, my in (self.left, self.right))
+        """(left_valid, right_valid): (h, w) bool, True where the source lies inside the frame (read-only
+        arrays, computed once: the pipeline asks for them every frame)."""
+        if self._valid is None:
+            w, h = self.frame_size
+            masks = tuple((mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1) for mx, my in (self.left, self.right))
+            for mask in masks:
+                mask.flags.writeable = False
+            self._valid = masks
+        return self._valid
 
     def __call__(self, frame_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rectify one raw frame.

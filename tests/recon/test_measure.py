@@ -151,8 +151,37 @@ def test_measure_handles_no_objects_and_tiny_ones():
 # ------------------------------------------------------------------------------------------------
 # Rendered scenes: a sphere, a box and a cylinder 300-800 mm from the mirrors in front of a textured wall,
 # through the default rig, with the calibration made by the calibrate stage (not the simulator's truth).
-# Truth is the same measurement applied to the simulator's truth (rectified_truth: points, and the
-# background surface fitted to its wall pixels).
+#
+# Truth is the same measurement applied to the true surface sampled on the same pixel rays as the
+# estimate: the scene ray-traced along the rectified left view's pinhole rays (the calibrated model,
+# placed in the world by the board pose), so a truth pixel's point lies on its own ray exactly, as the
+# estimate's points do (points_from_depth). The nearest-neighbour truth of rectified_truth puts each
+# pixel's point on a neighbouring raw ray instead, up to half a pixel off; the triangulated area of
+# such a jittered grid moved by -7 to +14 % (median 6 %) against the ray-traced one on development
+# seeds 100-103, more than the error being measured. The volume closes against the true wall (traced
+# alone) behind the object; the estimate's against the background surface the segmentation fitted.
+
+def traced_truth(rig, scene, calib, pose, shape):
+    """Depth (h, w) float64 mm (NaN: nothing hit) and object id (h, w) int along the rectified left view's
+    pinhole rays, ray-traced in the scene (no mirrors: the calibrated model's rays, from the pose)."""
+    from mirrorstereo.sim.raytrace import scene_frame
+    from mirrorstereo.sim.render import trace_scene
+    from mirrorstereo.sim.scene import compile_scene
+
+    R, t = pose  # X_left = R X_world + t
+    P = calib.left.P_rect
+    v, u = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float64)
+    rays = np.stack([(u - P[0, 2]) / P[0, 0], (v - P[1, 2]) / P[1, 1], np.ones_like(u)], -1).reshape(-1, 3)
+    d = rays @ (R.T @ calib.left.R_rect.T).T  # rectified -> world directions
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.broadcast_to(-R.T @ t, d.shape).copy()
+    primitives = compile_scene(scene, *scene_frame(rig))
+    hit, index = trace_scene(primitives, o, d)
+    ids = np.array([p.object_id for p in primitives] + [-1])[index].reshape(shape)
+    depth = (((o + d * hit[:, None]) @ R.T + t) @ calib.left.R_rect.T)[:, 2].reshape(shape)
+    depth[~np.isfinite(hit.reshape(shape))] = np.nan
+    return depth, ids
+
 
 def _setup():
     return calibrated_chain("default")
@@ -160,9 +189,10 @@ def _setup():
 
 def _rendered_errors(seed):
     """Per true object: (kind, relative errors of the pinhole and the mirror model)."""
-    from mirrorstereo.eval.truth import rectified_truth
+    from dataclasses import replace
+
     from mirrorstereo.recon import reconstruct_frame
-    from mirrorstereo.segment import fit_background_surface, match_objects
+    from mirrorstereo.segment import match_objects
     from mirrorstereo.sim.random_scene import random_object_scene
     from mirrorstereo.sim.render import RenderOptions, render
 
@@ -172,13 +202,13 @@ def _rendered_errors(seed):
     matcher = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0))
     results = {model: reconstruct_frame(frame.image, calib, matcher, rectifier, rig, depth_model=model)
                for model in ("pinhole", "mirror")}
-    truth = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], pose)
-    ids = truth.object_id.astype(np.int32)
-    wall = fit_background_surface(np.nan_to_num(truth.disparity_px), ids == 0, order=2)
-    wall_depth = depth_from_disparity(wall.evaluate(ids.shape), np.ones(ids.shape, bool), calib)
+    shape = results["pinhole"].labels.shape
+    true_depth, ids = traced_truth(rig, scene, calib, pose, shape)
+    ids = np.where(results["pinhole"].labels >= 0, ids, -1)  # the view's data mask bounds both
+    wall_depth, _ = traced_truth(rig, replace(scene, objects=scene.objects[:1]), calib, pose, shape)
     P = calib.left.P_rect
-    true = {m.label: m for m in measure_objects(truth.points_mm, np.maximum(ids, 0), (P[0, 0], P[1, 1]),
-                                                wall_depth)}
+    true_points = points_from_depth(true_depth.astype(np.float32), calib)
+    true = {m.label: m for m in measure_objects(true_points, np.maximum(ids, 0), (P[0, 0], P[1, 1]), wall_depth)}
     score = match_objects(results["pinhole"].labels, ids)
     out = []
     for tid, pid in zip(score.truth_ids, score.assignment):
@@ -186,9 +216,9 @@ def _rendered_errors(seed):
         row = {"kind": scene.objects[tid].kind, "distance_mm": t.distance_mm}
         for model, result in results.items():
             m = {o.label: o for o in result.objects}[pid]
-            own = (ids == tid) & np.isfinite(result.depth_mm) & np.isfinite(truth.depth_mm)
+            own = (ids == tid) & np.isfinite(result.depth_mm) & np.isfinite(true_depth)
             row[model] = {
-                "depth": float(np.median(np.abs(result.depth_mm[own] / truth.depth_mm[own] - 1))),
+                "depth": float(np.median(np.abs(result.depth_mm[own] / true_depth[own] - 1))),
                 "distance": m.distance_mm / t.distance_mm - 1,
                 "area": m.area_mm2 / t.area_mm2 - 1,
                 "volume": m.volume_mm3 / t.volume_mm3 - 1,
@@ -201,17 +231,23 @@ def test_rendered_objects_depth_distance_area_volume():
     rows = [row for seed in (0, 1) for row in _rendered_errors(seed)]
     assert sorted(r["kind"] for r in rows) == ["box", "box", "cylinder", "cylinder", "sphere", "sphere"]
     pinhole = {q: np.abs([r["pinhole"][q] for r in rows]) for q in ("depth", "distance", "area", "volume")}
-    # depth: median relative error of each object's pixels within 1 % (the issue's bound); measured on
-    # seeds 0-9 (30 objects): median 0.26 %, 28 of 30 objects within 1 %
+    # depth: median relative error of each object's pixels within 1 % (the issue's bound); seeds 0-9
+    # (30 objects): median 0.27 %, 26 of 30 within 1 %, worst 2.1 % (a cylinder at 900 mm)
     assert pinhole["depth"].max() <= 0.01, pinhole["depth"]
-    # distance of the centroid within 5 % (measured: all 30 within 2.3 %)
+    # distance of the centroid within 5 % (the issue's bound; seeds 0-9: all 30 within 2.3 %)
     assert pinhole["distance"].max() <= 0.05, pinhole["distance"]
-    # area and volume: within 5 % for the typical object, not for every one (the steep rim of a curved
-    # object is where matching fails, and the wall behind it is measured 1-4 % off at the top of the
-    # view, which the volume magnifies): the bounds below are what seeds 0-9 show, with some margin
+    # area and volume against the ray-traced truth, seeds 0-9: volume median 3.6 %, 19/30 within 5 %,
+    # worst 19 %; area median 6.7 %, 11/30 within 5 %, worst 21 %. The issue's 5 % holds for the typical
+    # volume, not yet for the area: the matcher flattens the steep rims of curved objects (area -2 to
+    # -6 % on spheres even with the true labels) and the watershed footprint is a few per cent off.
+    # The bounds are those figures with margin for two seeds, so a regression shows.
     assert np.median(pinhole["volume"]) <= 0.05 and pinhole["volume"].max() <= 0.25, pinhole["volume"]
     assert np.median(pinhole["area"]) <= 0.10 and pinhole["area"].max() <= 0.30, pinhole["area"]
-    # the paper's formula, side by side: on this rig it is far from the calibrated depth (see the recon
-    # docstring), so the pinhole model is the one to use
+    # the paper's formula, side by side (seeds 0-9: depth 29-64 % too near, median 55 %): no reading of
+    # its d (any constant unit) and its Z origin fits, because its d -> 0 intercept k (k + 2F) / (k + F)
+    # = 265 mm (camera to its own paraxial virtual image) does not depend on d's unit, while the
+    # unfolded distance from the camera is the virtual view's depth + k - s_i = Z + 35 mm; the pinhole
+    # model is the one to use
     for r in rows:
         assert abs(r["mirror"]["depth"]) > 10 * abs(r["pinhole"]["depth"])
+        assert r["mirror"]["distance"] < -0.25  # always too near, by at least a quarter

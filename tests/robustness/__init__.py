@@ -1,0 +1,1 @@
+"""Robustness: malformed inputs, interrupted runs, training faults, determinism, properties and edge cases."""

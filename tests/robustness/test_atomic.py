@@ -1,0 +1,151 @@
+"""Atomic outputs: an interrupted run leaves the old complete files or none, never a partial or temporary one."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mirrorstereo.io import atomic_write_text, read_ply
+from tests.robustness.corpus import CALIB, FRAME, ROOT
+
+
+def _hidden(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.name.startswith(".")]
+
+
+def _old_outputs(out: Path) -> dict[str, bytes]:
+    out.mkdir(parents=True)
+    old = {"report.json": b'{"old": true}', "cloud.ply": b"old cloud", "disparity.pfm": b"old pfm"}
+    for name, data in old.items():
+        (out / name).write_bytes(data)
+    return old
+
+
+def test_interrupted_write_keeps_the_old_files(tmp_path, monkeypatch):
+    """KeyboardInterrupt while the outputs are being written: no new file appears, the old ones stay."""
+    from mirrorstereo.match import MatcherConfig
+    from mirrorstereo.recon import reconstruct_frame
+    from mirrorstereo.recon import report
+    from mirrorstereo.rig.calibration import load_calibration
+    from tests.rectify.example_rig import make_calibration
+
+    calib = make_calibration((80, 60), (80, 60))
+    frame = (np.random.default_rng(0).random((60, 80, 3)) * 255).astype(np.uint8)
+    result = reconstruct_frame(frame, calib, MatcherConfig("sgm", 16), lambda f: (f, np.roll(f, -3, axis=1)))
+    out = tmp_path / "out"
+    old = _old_outputs(out)
+    calls = []
+
+    def write_ply_then_interrupt(*args, **kwargs):
+        calls.append(args[0])
+        raise KeyboardInterrupt  # as if Ctrl-C arrived while the cloud was being written
+
+    monkeypatch.setattr(report, "write_ply", write_ply_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        report.write_reconstruction(result, out)
+    assert calls  # it did get as far as writing
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == old and not _hidden(out)
+
+
+def test_atomic_write_interrupted_leaves_the_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "note.txt"
+    target.write_text("old")
+
+    def interrupted(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write_text(target, "new")
+    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["note.txt"]
+
+
+def _wait_for(process: subprocess.Popen, text: str, timeout_s: float = 180.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    for line in process.stdout:
+        if text in line:
+            return
+        assert time.monotonic() < deadline, f"no {text!r} before the deadline"
+    raise AssertionError(f"process ended before printing {text!r}: {process.stderr.read()[-2000:]}")
+
+
+def test_sigint_in_the_middle_of_reconstruct(tmp_path):
+    out = tmp_path / "out"
+    old = _old_outputs(out)
+    process = subprocess.Popen([sys.executable, "-m", "mirrorstereo.cli", "reconstruct", str(FRAME), "--calib",
+                                str(CALIB), "--out", str(out), "--matcher", "graphcut"], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for(process, "reconstruct:")  # printed just before the pipeline starts; graph cut takes seconds
+        time.sleep(0.3)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    if process.returncode == 0:
+        pytest.skip("the run finished before the interrupt arrived")
+    assert process.returncode == 130 and err.strip().splitlines()[-1].endswith("interrupted"), err
+    assert "Traceback" not in err
+    files = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert not _hidden(out)
+    for name, data in files.items():  # each file is the old one or a complete new one
+        if name in old and data == old[name]:
+            continue
+        if name == "report.json":
+            json.loads(data)
+        elif name.endswith(".ply"):
+            read_ply(out / name)
+
+
+def test_sigint_while_caching_pairs(tmp_path):
+    """Ctrl-C while PairDataset writes its shards: the shards on disk are complete, none is temporary, and
+    a second run completes the cache without touching them."""
+    code = textwrap.dedent(f"""
+        import sys
+        from mirrorstereo.match import MatcherConfig
+        from mirrorstereo.refine.data import PairDataset
+        data = PairDataset(base_seed=3, length=40, size=(64, 48), max_disparity_px=16,
+                           matcher=MatcherConfig(name="sgm", max_disparity_px=16), cache_dir={str(tmp_path)!r},
+                           shard_size=1)
+        print(data.cache_dir, flush=True)
+        data.write_shards(workers=1, progress=False)
+        print("finished", flush=True)
+    """)
+    process = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        cache = Path(process.stdout.readline().strip())
+        deadline = time.monotonic() + 120
+        while len(list(cache.glob("shard*.npz"))) < 3:
+            assert process.poll() is None and time.monotonic() < deadline, process.stderr.read()[-2000:]
+            time.sleep(0.05)
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    if "finished" in out:
+        pytest.skip("caching finished before the interrupt arrived")
+    assert "KeyboardInterrupt" in err and not _hidden(cache)
+    written = {p: p.stat().st_mtime_ns for p in cache.glob("shard*.npz")}
+    assert 3 <= len(written) < 40
+    for path in written:
+        with np.load(path) as shard:
+            assert shard["left_bgr"].shape == (1, 48, 64, 3)  # complete and readable
+
+    from mirrorstereo.match import MatcherConfig
+    from mirrorstereo.refine.data import PairDataset
+
+    data = PairDataset(base_seed=3, length=40, size=(64, 48), max_disparity_px=16,
+                       matcher=MatcherConfig(name="sgm", max_disparity_px=16), cache_dir=tmp_path, shard_size=1)
+    data.write_shards(workers=1, progress=False)
+    assert len(list(cache.glob("shard*.npz"))) == 40
+    assert all(path.stat().st_mtime_ns == mtime for path, mtime in written.items())  # kept, not rewritten

@@ -249,8 +249,8 @@ def cmd_stream(args: argparse.Namespace) -> None:
     setup = _Setup(args, needed=True)
     calib = setup.calib
     out = Path(args.out) if args.out else None
-    if out is not None and out.exists() and not out.is_dir():
-        raise InputError(f"{out}: cannot write the outputs there, it is a file")
+    if out is not None:
+        check_writable(out, folder=True)
     print(f"stream: {args.source}, matcher {setup.matcher.name} 0..{setup.matcher.max_disparity_px} px, refinement "
           f"{setup.refinement}", flush=True)
     times, rows = [], []
@@ -322,6 +322,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
 def cmd_ablate(args: argparse.Namespace) -> None:
     from mirrorstereo.eval.ablate import load_ablation_config, run_ablation
 
+    check_writable(args.out, folder=True)
     result = run_ablation(load_ablation_config(args.config), Path(args.out), progress=not args.no_progress, log=print)
     print(f"{len(result.rows)} cells ({result.computed} computed, {result.reused} reused): "
           f"{Path(args.out) / 'results.md'}")

@@ -12,7 +12,8 @@ from mirrorstereo.recon.cloud import (
     points_from_depth,
     sensor_pitch_mm,
 )
-from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects, triangle_areas
+from mirrorstereo.recon.measure import (MeasureConfig, ObjectMeasurement, ObjectReconstruction, measure_objects,
+                                        reconstruct_objects, triangle_areas)
 from mirrorstereo.recon.pipeline import Reconstruction, reconstruct_frame
 
 __all__ = [
@@ -20,6 +21,7 @@ __all__ = [
     "DepthModel",
     "MeasureConfig",
     "ObjectMeasurement",
+    "ObjectReconstruction",
     "PointCloud",
     "Reconstruction",
     "depth_from_disparity",
@@ -29,6 +31,7 @@ __all__ = [
     "point_cloud",
     "points_from_depth",
     "reconstruct_frame",
+    "reconstruct_objects",
     "sensor_pitch_mm",
     "triangle_areas",
 ]

@@ -45,6 +45,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from mirrorstereo.check import ValueRangeError, check_shape
+from mirrorstereo.match.disparity import Disparity
+from mirrorstereo.recon.cloud import DepthModel, depth_from_disparity, points_from_depth
+from mirrorstereo.rig.calibration import RigCalibration
+from mirrorstereo.rig.spec import RigSpec
+from mirrorstereo.segment import WatershedConfig, segment_objects, view_data_mask
 
 
 @dataclass(frozen=True)
@@ -207,3 +212,62 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
         out.append(ObjectMeasurement(int(label), int(pixels[label]), c, centroid, float(np.linalg.norm(centroid)),
                                      area_mm2, volume, box_min, box_max))
     return tuple(out)
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectReconstruction:
+    """What :func:`reconstruct_objects` makes of one disparity; (h, w) is the rectified size.
+
+    Attributes:
+        labels: (h, w) int32: -1 no data, 0 background, 1..N objects (the watershed's).
+        depth_mm: (h, w) float32 Z in the rectified left camera frame, mm; NaN where no valid disparity.
+        background_depth_mm: (h, w) float32 depth of the fitted background surface, mm, or None where none
+            could be fitted.
+        points_mm: (h, w, 3) float points of ``depth_mm`` (:func:`points_from_depth`), NaN where none.
+        objects: one measurement per object, in label order.
+    """
+
+    labels: np.ndarray
+    depth_mm: np.ndarray
+    background_depth_mm: np.ndarray | None
+    points_mm: np.ndarray
+    objects: tuple[ObjectMeasurement, ...]
+
+
+def reconstruct_objects(left_bgr: np.ndarray, disparity: Disparity, calib: RigCalibration,
+                        data_mask: np.ndarray | None = None, rig: RigSpec | None = None, *,
+                        depth_model: DepthModel = "pinhole", segmentation: WatershedConfig = WatershedConfig(),
+                        measure: MeasureConfig = MeasureConfig(),
+                        background_bgr: np.ndarray | None = None) -> ObjectReconstruction:
+    """The reconstruction after matching, on a given disparity: segment, depth, measure.
+
+    The steps :func:`~mirrorstereo.recon.reconstruct_frame` runs after its matcher (and refinement), for a
+    disparity from elsewhere (an ablation's post-processing, a stored result).
+
+    Args:
+        left_bgr: (h, w, 3) uint8 BGR rectified left view.
+        disparity: its left disparity (matched convention) with its valid mask.
+        calib: the rig's calibration.
+        data_mask: (h, w) bool, where the view has data; None: :func:`~mirrorstereo.segment.view_data_mask`.
+        rig: the physical rig; needed by ``depth_model="mirror"``.
+        depth_model: ``pinhole`` (calibrated) or ``mirror`` (the paper's formula).
+        segmentation, measure: watershed and measurement settings.
+        background_bgr: optional (h, w, 3) uint8 BGR rectified left view of the empty rig.
+
+    Returns:
+        :class:`ObjectReconstruction`.
+
+    Raises:
+        ShapeError: sizes differ. ConfigError: ``mirror`` without a convex rig.
+    """
+    data = view_data_mask(left_bgr) if data_mask is None else np.asarray(data_mask, bool)
+    seg = segment_objects(left_bgr, disparity, segmentation, data_mask=data, background_bgr=background_bgr)
+    depth = depth_from_disparity(disparity.disparity_px, disparity.valid & data, calib, depth_model, rig)
+    background_depth = None
+    if seg.background is not None:
+        surface = seg.background.evaluate(depth.shape)
+        background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
+    points = points_from_depth(depth, calib)
+    P = calib.left.P_rect
+    objects = measure_objects(points, seg.labels, (P[0, 0], P[1, 1]), background_depth, measure)
+    return ObjectReconstruction(seg.labels, depth, background_depth, points, objects)

@@ -38,6 +38,7 @@ import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
 from mirrorstereo.match import Disparity, MatcherConfig, fill_holes, match
+from mirrorstereo.match.texture import textured, window_inside
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
 from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects
 from mirrorstereo.rig.calibration import RigCalibration
@@ -157,11 +158,16 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
     data = view_data_mask(left)
     if hasattr(rectifier, "valid_masks"):
         data &= rectifier.valid_masks()[0]
+    # a matching window that reaches past the view's data edge sees the edge as texture: keep only pixels
+    # whose whole window lies inside the data (tests/robustness/test_edge_cases.py)
+    data = window_inside(data, matcher.window_size_px)
     lap("rectify")
 
     measured = match(left, right, matcher)
     lap("match")
-    disparity = measured
+    # a flat window (saturated or textureless) matches every disparity equally well; SGM's paths still give
+    # it one, so it is no measurement
+    disparity = Disparity(measured.disparity_px, measured.valid & textured(left, matcher.window_size_px))
     if refine is not None:
         filled = fill_holes(measured, left, fill)
         lap("fill")

@@ -139,6 +139,31 @@ def test_volume_of_a_box_against_a_wall_and_holes_are_made_up_for():
     assert math.isnan(n.volume_mm3) and n.area_mm2 == pytest.approx(m.area_mm2)
 
 
+def test_reconstruct_objects_is_reconstruct_frames_chain_after_matching():
+    # A layered fast pair (objects before a background) as an already rectified "frame": reconstruct_objects
+    # on reconstruct_frame's own disparity must give exactly its labels, depths and measurements.
+    from mirrorstereo.recon import reconstruct_frame, reconstruct_objects
+    from mirrorstereo.sim.pairs import make_pair
+
+    calib = _calibration()
+    pair = make_pair(11, (W, H), 24)
+    frame = np.zeros((H, W, 3), np.uint8)  # only its size is read: the stand-in rectifier returns the pair
+    full = reconstruct_frame(frame, calib, MatcherConfig("sgm", 32, window_size_px=3),
+                             lambda _: (pair.left_bgr, pair.right_bgr))
+    data = full.labels >= 0  # the frame's data mask (the labels are -1 exactly outside it)
+    alone = reconstruct_objects(full.left_bgr, full.disparity, calib, data)
+    np.testing.assert_array_equal(alone.labels, full.labels)
+    np.testing.assert_array_equal(alone.depth_mm, full.depth_mm)
+    assert (alone.background_depth_mm is None) == (full.background_depth_mm is None)
+    if full.background_depth_mm is not None:
+        np.testing.assert_array_equal(alone.background_depth_mm, full.background_depth_mm)
+    assert len(alone.objects) == len(full.objects) >= 1
+    for a, b in zip(alone.objects, full.objects):
+        assert (a.label, a.point_count) == (b.label, b.point_count)
+        np.testing.assert_array_equal([a.distance_mm, a.area_mm2, a.volume_mm3],
+                                      [b.distance_mm, b.area_mm2, b.volume_mm3])
+
+
 def test_measure_handles_no_objects_and_tiny_ones():
     points = points_from_depth(np.full((H, W), 500.0), _calibration())
     assert measure_objects(points, np.zeros((H, W), np.int32), (F_PX, F_PX)) == ()

@@ -4,7 +4,7 @@
 name); ``COMMANDS`` lists, per kind of input, every command that takes one. ``test_corpus`` runs each case
 through each command of its kind and expects exit code 2, one line on stderr naming the file and the
 problem, no traceback and no file left behind. A new command joins by adding its rows to ``COMMANDS``
-(hooks for ``stream``, ``ablate`` and the bundle/ONNX inputs are marked below).
+(a hook for ``ablate --rig`` is marked below).
 """
 
 from __future__ import annotations
@@ -53,12 +53,15 @@ class Command:
     Attributes:
         name: test id.
         argv: (bad input, work folder) -> the command's arguments.
-        runner: ``mirrorstereo`` (``mirrorstereo.cli.main``) or ``train`` (``python -m train``).
+        runner: ``mirrorstereo`` (``mirrorstereo.cli.main``), ``train`` (``python -m train``) or ``export``
+            (``python -m export``).
+        excludes: names of cases of its kind that it does not take (an input it reads another way).
     """
 
     name: str
     argv: Callable[[Path, Path], list[str]]
     runner: str = "mirrorstereo"
+    excludes: tuple[str, ...] = ()
 
 
 # ----------------------------------------------------------------------------------------------- makers
@@ -316,7 +319,244 @@ TRAIN_CASES = [
     BadInput("missing", "train_config", _missing("missing.yaml"), "does not exist"),
 ]
 
-CASES = IMAGE_CASES + CALIB_CASES + RIG_CASES + SCENE_CASES + OUT_DIR_CASES + OUT_FILE_CASES + TRAIN_CASES
+# ------------------------------------------------------------------- bundles, checkpoints, ablation, stream
+
+def _good_bundle() -> Path:
+    from tests.runtime.bundle_fixture import built_bundle  # built once per session (a minute the first time)
+
+    return built_bundle()[0]
+
+
+def _weights() -> Path:
+    return _good_bundle() / "refine.pt"
+
+
+def _manifest_edit(root: Path, edit) -> None:
+    import json
+
+    path = root / "bundle.json"
+    data = json.loads(path.read_text())
+    path.write_text(json.dumps(edit(data) or data, indent=2))
+
+
+def _rehash(root: Path, name: str) -> None:
+    """Record ``name``'s new size and sha256 in bundle.json, so that the damage reaches the file's reader."""
+    from mirrorstereo.runtime.bundle import file_record
+
+    _manifest_edit(root, lambda data: data["files"].__setitem__(name, file_record(root / name)))
+
+
+def _bundle(damage: Callable[[Path], None], rehash: str | None = None) -> Callable[[Path], Path]:
+    """A copy of the session's good bundle, damaged by ``damage`` (and its file ``rehash`` re-recorded)."""
+    def make(folder: Path) -> Path:
+        import shutil
+
+        root = folder / "bundle"
+        shutil.copytree(_good_bundle(), root)
+        damage(root)
+        if rehash is not None:
+            _rehash(root, rehash)
+        return root
+    return make
+
+
+def _put(name: str, data: bytes | Callable[[Path], bytes]) -> Callable[[Path], None]:
+    def damage(root: Path) -> None:
+        (root / name).write_bytes(data(root) if callable(data) else data)
+    return damage
+
+
+def _onnx_model(left_channels: int, size: tuple[int, int] | None) -> bytes:
+    """A refine-shaped ONNX graph (``refined = disparity``) with ``left`` of ``left_channels`` and fixed
+    (w, h) ``size`` (None: symbolic)."""
+    import onnx
+    from onnx import TensorProto, helper
+
+    h, w = ("height", "width") if size is None else (size[1], size[0])
+    batch = "batch" if size is None else 1
+    inputs = [helper.make_tensor_value_info(name, TensorProto.FLOAT, [batch, c, h, w])
+              for name, c in (("left", left_channels), ("disparity", 1), ("valid", 1))]
+    output = helper.make_tensor_value_info("refined", TensorProto.FLOAT, [batch, 1, h, w])
+    graph = helper.make_graph([helper.make_node("Identity", ["disparity"], ["refined"])], "refine", inputs, [output])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    return model.SerializeToString()
+
+
+def _frame_size_calib(root: Path) -> None:
+    data = yaml.safe_load((root / "rig-calib.yaml").read_text())
+    data["frame_size"] = [320, 240]
+    (root / "rig-calib.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+def _flip_last_byte(root: Path) -> None:
+    data = bytearray((root / "refine.onnx").read_bytes())
+    data[-1] ^= 0xFF
+    (root / "refine.onnx").write_bytes(bytes(data))
+
+
+def _noise(count: int, seed: int = 1) -> Callable[[Path], bytes]:
+    return lambda root: np.random.default_rng(seed).bytes(count)
+
+
+def _half(name: str) -> Callable[[Path], bytes]:
+    return lambda root: (root / name).read_bytes()[: (root / name).stat().st_size // 2]
+
+
+BUNDLE_CASES = [
+    BadInput("missing-folder", "bundle", _missing("bundle"), "bundle folder not found"),
+    BadInput("a-file", "bundle", _file("bundle"), "bundle folder not found"),
+    BadInput("no-bundle-json", "bundle", _bundle(lambda root: (root / "bundle.json").unlink()),
+             "bundle.json: not found"),
+    BadInput("malformed-json", "bundle", _bundle(_put("bundle.json", b'{"format": "mirrorstereo-bundle", ')),
+             "bundle.json: not valid json"),
+    BadInput("json-list", "bundle", _bundle(_put("bundle.json", b"[1, 2]")), "bundle.json: expected a json object"),
+    BadInput("wrong-format", "bundle", _bundle(lambda root: _manifest_edit(root, _set("format", value="onnx-zoo"))),
+             "bundle.json: format"),
+    BadInput("wrong-format-version", "bundle",
+             _bundle(lambda root: _manifest_edit(root, _set("format_version", value=2))),
+             "bundle.json: format_version"),
+    BadInput("missing-key", "bundle", _bundle(lambda root: _manifest_edit(root, _delete("matcher"))),
+             "bundle.json: matcher: missing"),
+    BadInput("unknown-input-name", "bundle",
+             _bundle(lambda root: _manifest_edit(root, _set("inputs", value=["left", "disparty", "valid"]))),
+             "bundle.json: inputs"),
+    BadInput("bad-matcher", "bundle",
+             _bundle(lambda root: _manifest_edit(root, _set("matcher", "name", value="sgn"))), "bundle.json: matcher"),
+    BadInput("missing-file", "bundle", _bundle(lambda root: (root / "refine_dynamic.onnx").unlink()),
+             "refine_dynamic.onnx: missing"),
+    BadInput("zero-byte-onnx", "bundle", _bundle(_put("refine.onnx", b"")), "refine.onnx: 0 bytes"),
+    BadInput("hash-mismatch", "bundle", _bundle(_flip_last_byte), "refine.onnx: sha256"),
+    BadInput("zero-byte-onnx-rehashed", "bundle", _bundle(_put("refine.onnx", b""), "refine.onnx"),
+             "refine.onnx: not a loadable onnx"),
+    BadInput("truncated-onnx", "bundle", _bundle(_put("refine.onnx", _half("refine.onnx")), "refine.onnx"),
+             "refine.onnx: not a loadable onnx"),
+    BadInput("random-onnx", "bundle", _bundle(_put("refine.onnx", _noise(20000)), "refine.onnx"),
+             "refine.onnx: not a loadable onnx"),
+    BadInput("onnx-wrong-channels", "bundle",
+             _bundle(_put("refine.onnx", lambda root: _onnx_model(1, (360, 528))), "refine.onnx"),
+             "refine.onnx: input 'left': expected shape (b, 3, h, w)"),
+    BadInput("static-onnx-wrong-size", "bundle",
+             _bundle(_put("refine.onnx", lambda root: _onnx_model(3, (320, 240))), "refine.onnx"),
+             "refine.onnx: input 'left': expected (1, 3, 528, 360)"),
+    BadInput("dynamic-onnx-is-static", "bundle",
+             _bundle(_put("refine_dynamic.onnx", lambda root: _onnx_model(3, (360, 528))), "refine_dynamic.onnx"),
+             "refine_dynamic.onnx: input 'left': expected symbolic"),
+    BadInput("calib-other-frame-size", "bundle", _bundle(_frame_size_calib, "rig-calib.yaml"),
+             "rig-calib.yaml: frame_size (320, 240) differs"),
+    BadInput("calib-malformed", "bundle", _bundle(_put("rig-calib.yaml", b"frame_size: [640, 480\n"), "rig-calib.yaml"),
+             "rig-calib.yaml: malformed yaml"),
+    BadInput("maps-random-bytes", "bundle", _bundle(_put("rectify_maps.npz", _noise(5000)), "rectify_maps.npz"),
+             "rectify_maps.npz: not a readable .npz"),
+    BadInput("maps-truncated", "bundle",
+             _bundle(_put("rectify_maps.npz", _half("rectify_maps.npz")), "rectify_maps.npz"),
+             "rectify_maps.npz: not a readable .npz"),
+]
+
+
+def _checkpoint_bytes() -> bytes:
+    """A training-checkpoint-shaped torch file of the session bundle's network."""
+    import io
+
+    import torch
+
+    from mirrorstereo.refine.export import load_weights
+
+    net = load_weights(_weights())
+    buffer = io.BytesIO()
+    torch.save({"refine_net": {"init_args": dict(net.init_args)},
+                "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}}, buffer)
+    return buffer.getvalue()
+
+
+def _torch_file(name: str, value: Callable[[], object]) -> Callable[[Path], Path]:
+    def make(folder: Path) -> Path:
+        import torch
+
+        torch.save(value(), folder / name)
+        return folder / name
+    return make
+
+
+def _wrong_weights():
+    import io
+
+    import torch
+
+    state = torch.load(io.BytesIO(_checkpoint_bytes()), weights_only=True)
+    state["state_dict"] = {k: v[..., :1] for k, v in state["state_dict"].items()}  # every kernel cut to 1 wide
+    return state
+
+
+CHECKPOINT_CASES = [
+    BadInput("zero-byte", "checkpoint", _bytes("zero.ckpt", b""), "not a readable torch file"),
+    BadInput("truncated", "checkpoint", _bytes("truncated.ckpt", lambda: _checkpoint_bytes()[:3000]),
+             "not a readable torch file"),
+    BadInput("random-bytes", "checkpoint", _bytes("noise.ckpt", np.random.default_rng(2).bytes(4000)),
+             "not a readable torch file"),
+    BadInput("not-a-checkpoint", "checkpoint", _torch_file("tensors.ckpt", lambda: {"weights": [1.0, 2.0]}),
+             "not a refinemodule checkpoint"),
+    BadInput("wrong-shapes", "checkpoint", _torch_file("shapes.ckpt", _wrong_weights), "do not fit"),
+    BadInput("unknown-init-arg", "checkpoint",
+             _torch_file("args.ckpt", lambda: {"refine_net": {"init_args": {"chanels": [4]}}, "state_dict": {}}),
+             "chanels"),
+    BadInput("folder", "checkpoint", _folder("run.ckpt"), "checkpoint not found"),
+    BadInput("missing", "checkpoint", _missing("missing.ckpt"), "checkpoint not found"),
+]
+
+QUICK_ABLATION = CONFIG_ROOT / "ablation" / "quick.yaml"
+
+
+def _ablation(name: str, edit) -> Callable[[Path], Path]:
+    return _yaml_edit(name, QUICK_ABLATION, edit)
+
+
+ABLATION_CASES = [
+    BadInput("zero-byte", "ablation_config", _bytes("zero.yaml", b""), "empty file"),
+    BadInput("malformed-yaml", "ablation_config", _text("malformed.yaml", "post: [none, wls\n"), "malformed yaml"),
+    BadInput("top-level-list", "ablation_config", _text("list.yaml", "- sgm\n"), "expected a mapping"),
+    BadInput("unknown-key", "ablation_config", _ablation("typo.yaml", _rename("post", "posts")), "posts: unknown key"),
+    BadInput("matcher-typo", "ablation_config", _ablation("matcher.yaml", _set("matchers", 0, "name", value="sda")),
+             "sda"),
+    BadInput("even-window", "ablation_config",
+             _ablation("window.yaml", _set("matchers", 0, "window_size_px", value=4)), "window_size_px"),
+    BadInput("count-wrong-type", "ablation_config",
+             _ablation("count.yaml", _set("data", "pairs", "count", value="two")), "data.pairs.count"),
+    BadInput("unknown-post", "ablation_config", _ablation("post.yaml", _set("post", 1, value="bilateral")), "post[1]"),
+    BadInput("unknown-dataset", "ablation_config", _ablation("kitti.yaml", _set("datasets", 1, value="kitti")),
+             "kitti"),
+    BadInput("missing", "ablation_config", _missing("missing.yaml"), "file not found"),
+]
+
+
+def _frames(*makers: Callable[[Path], Path]) -> Callable[[Path], Path]:
+    """A folder of frames, one per maker (each writes its file into the folder)."""
+    def make(folder: Path) -> Path:
+        frames = folder / "frames"
+        frames.mkdir()
+        for maker in makers:
+            maker(frames)
+        return frames
+    return make
+
+
+STREAM_CASES = [
+    BadInput("missing", "stream_source", _missing("frames"), "no such folder or video file"),
+    BadInput("empty-folder", "stream_source", _folder("frames"), "no frames"),
+    BadInput("no-frame-files", "stream_source", _frames(_text("notes.txt", "no frames here\n")), "no frames"),
+    BadInput("zero-byte-video", "stream_source", _bytes("clip.mp4", b""), "cannot open it as a video"),
+    BadInput("random-bytes-video", "stream_source", _bytes("clip.avi", np.random.default_rng(3).bytes(20000)),
+             "cannot open it as a video"),
+    # a bad frame stops the stream (exit 2) after the good frames before it: see cmd_stream
+    BadInput("wrong-size-frame", "stream_source",
+             _frames(_bytes("frame_000.png", _png_bytes),
+                     _image("frame_001.png", lambda: np.zeros((240, 320, 3), np.uint8))), "frame_001.png"),
+    BadInput("unreadable-frame", "stream_source",
+             _frames(_bytes("frame_000.png", lambda: _png_bytes()[:2000])), "frame_000.png: not a readable image"),
+]
+
+CASES = (IMAGE_CASES + CALIB_CASES + RIG_CASES + SCENE_CASES + OUT_DIR_CASES + OUT_FILE_CASES + TRAIN_CASES
+         + BUNDLE_CASES + CHECKPOINT_CASES + ABLATION_CASES + STREAM_CASES)
 
 
 # ---------------------------------------------------------------------------------------------- commands
@@ -335,12 +575,18 @@ COMMANDS: dict[str, list[Command]] = {
                                                        "--out", work / "d.pfm")),
         Command("disparity-right", lambda bad, work: _s("disparity", FRAME, bad, "--max-disparity", 16,
                                                         "--out", work / "d.pfm")),
-        # hook: ("stream", a folder or video of such frames) once `mirrorstereo stream` exists
+        # the bad image alone in the work folder: the stream's first frame ("folder" and "missing" are not
+        # frames of a folder: see STREAM_CASES)
+        Command("stream", lambda bad, work: _s("stream", bad.parent, "--calib", CALIB, "--no-refine"),
+                excludes=("folder", "missing")),
     ],
     "calib": [
         Command("rectify", lambda bad, work: _s("rectify", FRAME, "--calib", bad, "--out", work / "out")),
         Command("reconstruct", lambda bad, work: _s("reconstruct", FRAME, "--calib", bad, "--out", work / "out")),
-        # hook: bundle export / `mirrorstereo stream --calib` / the runtime's bundle loader
+        Command("stream", lambda bad, work: _s("stream", FRAME.parent, "--calib", bad, "--no-refine")),
+        # a calibration of another frame size is a good one of another camera
+        Command("export-bundle", lambda bad, work: _s("bundle", _weights(), "--calib", bad, "--out", work / "b"),
+                runner="export", excludes=("other-frame-size",)),
     ],
     "rig": [
         Command("render", lambda bad, work: _s("render", "--rig", bad, "--out", work / "out")),
@@ -363,7 +609,9 @@ COMMANDS: dict[str, list[Command]] = {
         Command("rectify", lambda bad, work: _s("rectify", FRAME, "--calib", CALIB, "--out", bad)),
         Command("reconstruct", lambda bad, work: _s("reconstruct", FRAME, "--calib", CALIB, "--out", bad)),
         Command("demo", lambda bad, work: _s("demo", "--out", bad)),
-        # hook: `mirrorstereo ablate --out`, `mirrorstereo stream --out`, `python -m export refine --out`
+        Command("ablate", lambda bad, work: _s("ablate", "--config", QUICK_ABLATION, "--out", bad, "--no-progress")),
+        Command("stream", lambda bad, work: _s("stream", FRAME.parent, "--calib", CALIB, "--no-refine", "--out", bad)),
+        Command("export-refine", lambda bad, work: _s("refine", _weights(), "--out", bad), runner="export"),
     ],
     "out_file": [
         Command("calibrate", lambda bad, work: _s("calibrate", FRAME, "--board", "9x6", "--square-mm", "16",
@@ -374,11 +622,28 @@ COMMANDS: dict[str, list[Command]] = {
         Command("train-fit", lambda bad, work: _s("fit", "--config", bad, f"--trainer.default_root_dir={work / 'runs'}",
                                                   "--trainer.enable_progress_bar=false"), runner="train"),
     ],
-    # hook: "onnx" (corrupt, truncated, wrong-input-name, wrong-size refine.onnx / rectify.onnx) and "bundle"
-    # (missing bundle.json, hash mismatch, version mismatch) for the runtime's bundle loader and `stream`
+    "bundle": [
+        Command("reconstruct", lambda bad, work: _s("reconstruct", FRAME, "--bundle", bad, "--out", work / "out")),
+        Command("disparity", lambda bad, work: _s("disparity", FRAME, FRAME, "--max-disparity", 16, "--bundle", bad,
+                                                  "--out", work / "d.pfm")),
+        Command("stream", lambda bad, work: _s("stream", FRAME.parent, "--bundle", bad)),
+        Command("demo", lambda bad, work: _s("demo", "--bundle", bad, "--out", work / "out")),
+        Command("bench-pipeline", lambda bad, work: _s("bench", "pipeline", "--bundle", bad, "--repeats", 1)),
+    ],
+    "checkpoint": [
+        Command("export-bundle", lambda bad, work: _s("bundle", bad, "--calib", CALIB, "--out", work / "b"),
+                runner="export"),
+        Command("export-refine", lambda bad, work: _s("refine", bad, "--out", work / "out"), runner="export"),
+    ],
+    "ablation_config": [
+        Command("ablate", lambda bad, work: _s("ablate", "--config", bad, "--out", work / "out", "--no-progress")),
+    ],
+    "stream_source": [
+        Command("stream", lambda bad, work: _s("stream", bad, "--calib", CALIB, "--no-refine")),
+    ],
 }
 
 
 def pairs() -> list[tuple[BadInput, Command]]:
     """Every (case, command) pair of the corpus."""
-    return [(case, command) for case in CASES for command in COMMANDS[case.kind]]
+    return [(case, command) for case in CASES for command in COMMANDS[case.kind] if case.name not in command.excludes]

@@ -149,3 +149,55 @@ def test_sigint_while_caching_pairs(tmp_path):
     data.write_shards(workers=1, progress=False)
     assert len(list(cache.glob("shard*.npz"))) == 40
     assert all(path.stat().st_mtime_ns == mtime for path, mtime in written.items())  # kept, not rewritten
+
+
+def test_sigint_in_the_middle_of_an_ablation(tmp_path):
+    """Ctrl-C mid-grid: every stored cell is complete, nothing temporary is left, and a rerun recomputes only
+    the unfinished cells (quick.yaml on its fast pairs, with a stand-in model folder)."""
+    import yaml
+
+    from mirrorstereo.config import CONFIG_ROOT
+    from mirrorstereo.eval.ablate import load_ablation_config, run_ablation
+    from mirrorstereo.refine import RefineNet
+    from mirrorstereo.refine.export import export_onnx, quantize_int8, save_weights
+
+    model = tmp_path / "model"
+    model.mkdir()
+    net = RefineNet(max_disparity_px=24.0, channels=(4, 8, 8), context_dilations=(1,)).eval()
+    save_weights(net, model / "refine.pt")
+    export_onnx(net, model / "refine_dynamic.onnx", size=(64, 48), dynamic=True)
+    quantize_int8(model / "refine_dynamic.onnx", model / "refine_int8.onnx")
+    config = yaml.safe_load((CONFIG_ROOT / "ablation" / "quick.yaml").read_text())
+    config["refine"]["model_dir"] = str(model)
+    config["datasets"] = ["pairs"]  # 24 cells; Motorcycle adds load time, not another way to fail
+    config["figure_dataset"] = "pairs"
+    config_path = tmp_path / "quick.yaml"
+    config_path.write_text(yaml.safe_dump(config))
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "mirrorstereo.cli", "ablate", "--config", str(config_path),
+                                "--out", str(out), "--no-progress"], cwd=ROOT, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list((out / "cells").glob("*.json"))) < 3:
+            assert process.poll() is None and time.monotonic() < deadline, process.stderr.read()[-2000:]
+            time.sleep(0.02)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    if process.returncode == 0:
+        pytest.skip("the ablation finished before the interrupt arrived")
+    assert process.returncode == 130 and err.strip().splitlines()[-1].endswith("interrupted"), err
+    assert "Traceback" not in err and not _hidden(out) and not (out / "results.csv").exists()
+    done = {p: p.stat().st_mtime_ns for p in (out / "cells").glob("*.json")}
+    assert 3 <= len(done) < 24
+    for record in done:
+        json.loads(record.read_text())
+        with np.load(record.with_suffix(".npz")) as preview:  # written before its record
+            assert preview["disparity_px"].ndim == 2
+
+    result = run_ablation(load_ablation_config(config_path), out, progress=False)
+    assert (result.computed, result.reused) == (24 - len(done), len(done)) and len(result.rows) == 24
+    assert all(p.stat().st_mtime_ns == mtime for p, mtime in done.items())  # kept, not recomputed
+    assert (out / "results.csv").is_file() and not _hidden(out)

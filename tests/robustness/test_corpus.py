@@ -30,6 +30,10 @@ def _can_write(folder: Path) -> bool:
 def _run(runner: str, argv: list[str]) -> int:
     if runner == "mirrorstereo":
         return main(argv)
+    if runner == "export":
+        from export.__main__ import main as export_main
+
+        return export_main(argv)
     from mirrorstereo.refine.lightning import main as train_main
 
     with pytest.raises(SystemExit) as exit_info:
@@ -49,8 +53,10 @@ def test_bad_input_is_one_line_and_exit_2(case, command, tmp_path, monkeypatch, 
     bad = case.make(tmp_path)
     if bad.parts[:2] == ("/", "sys") and _can_write(Path("/sys")):
         pytest.skip("/sys accepts new files here")
+    argv = command.argv(bad, tmp_path)
+    capsys.readouterr()  # set-up output (the session bundle is built on first use)
     before = _snapshot(tmp_path)
-    code = _run(command.runner, command.argv(bad, tmp_path))
+    code = _run(command.runner, argv)
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.strip()]
     assert code == 2, err

@@ -59,9 +59,11 @@ def test_frame_does_not_crash(chain, name):
         assert len(result.cloud) == 0 and result.objects == ()
         assert result.warnings and result.warnings[0].startswith("no valid disparity")
     elif name in ("saturated", "textureless"):
-        # Only the edge where the view's data ends has texture: measured 2.5k / 7k spurious points there
-        # (1.3 % / 3.7 % of the rectified pixels); anything near 100 % would be matching the flat interior.
-        assert len(result.cloud) < 0.05 * w * h
+        # Only the edge where the view's data ends has texture. Before the data mask was eroded by the matching
+        # window and flat windows were dropped: 2.5k / 7k spurious points (1.3 % / 3.7 % of the rectified
+        # pixels), on the edge and where SGM's paths carried it into the flat interior; now measured 0 / 0.
+        assert len(result.cloud) < 0.001 * w * h
+        assert result.warnings and result.warnings[0].startswith("no valid disparity")
     else:
         assert len(result.cloud) > 1000  # the rest of the scene still reconstructs
 

@@ -6,6 +6,12 @@ post-processing) triple; its figures are means over the dataset's frames of the 
 
 Columns of ``results.csv`` (:data:`COLUMNS`; a figure that a dataset cannot give is empty, NaN in Python):
 
+Rig scenes (:func:`mirrorstereo.sim.rig_pairs.make_rig_pair`, the training generator, on held-out seeds) score
+disparity on their **trusted** truth only (``RigPair.trusted``: where the calibrated pinhole model of the
+convex view agrees with the images' own correspondence within 1.5 px; elsewhere, mostly the periphery,
+f B / Z is not what any matcher can see, so counting it would measure the calibration, not the matcher).
+Their depth and object figures use the full truth.
+
 * ``epe_px``, ``bad1_pct``, ``bad2_pct``, ``bad3_pct``: over **all** pixels with ground truth, holes counted
   as errors in bad-x (:func:`mirrorstereo.eval.metrics.bad`, ``holes="error"``); EPE averages the pixels
   that have a value (a hole has no error size; after any filling that is every pixel).
@@ -13,13 +19,14 @@ Columns of ``results.csv`` (:data:`COLUMNS`; a figure that a dataset cannot give
   filling, ``holes="skip"``): what the post-processing does to the pixels that were measured.
 * ``density_pct``: pixels with a value among those with ground truth, after the post-processing.
 * ``epe_noc_px``, ``bad2_noc_pct``, ``epe_occ_px``, ``bad2_occ_pct``: the all-pixel figures on non-occluded
-  and occluded pixels. Occlusion is the simulator's (fast pairs), a Middlebury ``mask0nocc.png`` where a
-  folder has one, else :func:`occlusion_from_disparity` of the ground truth.
-* rig scenes only: ``depth_absrel_pct`` (mean |Z / Z_true - 1| over pixels with a value, calibrated pinhole
-  depth) and ``distance_err_pct``, ``area_err_pct``, ``volume_err_pct``: median |relative error| over the true
-  objects of the segmentation's measurement (:func:`mirrorstereo.recon.measure_objects`) against the same
-  measurement of the simulator's truth (:func:`mirrorstereo.eval.demo.true_measurements`), ``objects_found``
-  / ``objects_true``.
+  and occluded pixels. Occlusion is the simulator's (fast pairs; rig pairs: from the right view's own truth),
+  a Middlebury ``mask0nocc.png`` where a folder has one, else :func:`occlusion_from_disparity` of the ground
+  truth.
+* rig scenes only: ``depth_absrel_pct`` (mean |Z / Z_true - 1| over pixels with a value and any true depth,
+  trusted or not; calibrated pinhole depth) and ``distance_err_pct``, ``area_err_pct``, ``volume_err_pct``:
+  median |relative error| over the true objects of the segmentation's measurement
+  (:func:`mirrorstereo.recon.reconstruct_objects`) against the same measurement of the simulator's truth
+  (:func:`mirrorstereo.eval.demo.true_measurements`), ``objects_found`` / ``objects_true``.
 * ``ms_per_frame``: wall time of the matcher plus the post-processing, ms.
 
 A second table (``depth_models.csv``, rig scenes only) puts the calibrated pinhole depth beside the
@@ -76,7 +83,7 @@ REFINE_FILES = {"refine_torch": "refine.pt", "refine_onnx": "refine_dynamic.onnx
 BUILTIN_DATASETS = ("pairs", "rig", "motorcycle")
 THRESHOLDS_PX = (1.0, 2.0, 3.0)
 # Bump when a figure's definition changes: stored cells of an older definition are then recomputed.
-METRICS_VERSION = 1
+METRICS_VERSION = 2  # 2: rig scenes from make_rig_pair, disparity on trusted truth
 OCCLUSION_TOLERANCE_PX = 1.0
 
 KEY_COLUMNS = ("dataset", "matcher", "post", "frames")
@@ -152,27 +159,33 @@ class PairsData:
 
 @dataclass(frozen=True)
 class RigData:
-    """Held-out random object scenes rendered through a rig, calibrated from rendered boards (cached).
+    """Held-out rig pairs (:func:`mirrorstereo.sim.rig_pairs.make_rig_pair`, the generator training mixes
+    in), through the rig's calibration from rendered boards (cached: the one training and the demo use).
 
     Attributes:
-        count: number of scenes.
+        count: number of pairs.
         rig: shipped rig name or rig file.
-        first_seed: seed of the first scene (:func:`mirrorstereo.sim.random_scene.random_object_scene`).
+        first_seed: seed of the first pair, then consecutive; far from the training (0...) and validation
+            (1 000 000...) seeds, which rig pairs in training share.
         near_mm: nearest depth searched, mm: sets the matchers' range (:func:`mirrorstereo.recon.max_disparity_px`).
-        supersample: rays per pixel per axis of the render.
-        noise_sigma: sensor noise, 8-bit grey levels.
+        supersample: rays per pixel per axis of the render (training's pairs: 1).
+        photometric: the generator's camera effects drawn per seed (gain, vignetting, blur, noise, per-view
+            gain and gamma); False: the ideal frame.
     """
 
     count: int = 2
     rig: str = "default"
     first_seed: int = 9_100_000
     near_mm: float = 400.0
-    supersample: int = 2
-    noise_sigma: float = 1.0
+    supersample: int = 1
+    photometric: bool = True
 
     def __post_init__(self) -> None:
-        if self.count < 1 or not 1 <= self.supersample <= 8 or self.near_mm <= 0 or self.noise_sigma < 0:
-            raise ValueError("rig: expected count >= 1, supersample 1..8, near_mm > 0, noise_sigma >= 0")
+        if self.count < 1 or not 1 <= self.supersample <= 8 or self.near_mm <= 0:
+            raise ValueError("rig: expected count >= 1, supersample 1..8, near_mm > 0")
+        if self.first_seed < 2_000_000:
+            raise ValueError(f"rig.first_seed: expected >= 2000000, clear of the training (0...) and validation "
+                             f"(1000000...) seeds, got {self.first_seed}")
 
 
 @dataclass(frozen=True)
@@ -343,12 +356,14 @@ class RigTruth:
     """What only a rendered rig scene knows about a frame.
 
     Attributes:
-        truth: :class:`~mirrorstereo.eval.truth.RectifiedTruth` of the left view.
+        pair: the :class:`~mirrorstereo.sim.rig_pairs.RigPair` with its full truth (``disparity_px``,
+            ``depth_mm``, ``object_id``, ``points_mm``; the frame's ``gt_disparity_px`` keeps only the
+            trusted part).
         data_mask: (H, W) bool, where the rectified left view has data.
         true_objects: the measurements of the simulator's truth, by object id.
     """
 
-    truth: Any
+    pair: Any
     data_mask: np.ndarray
     true_objects: Mapping[int, Any]
 
@@ -512,34 +527,32 @@ def _folder_dataset(settings: FolderData) -> EvalDataset:
 
 def _rig_dataset(settings: RigData, log: Callable[[str], None]) -> EvalDataset:
     from mirrorstereo.eval.demo import simulated_calibration, true_measurements
-    from mirrorstereo.eval.truth import rectified_truth
     from mirrorstereo.recon import max_disparity_px
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.rig.spec import load_rig, rig_path
     from mirrorstereo.runtime.remap import RemapRectifier
     from mirrorstereo.segment import view_data_mask
-    from mirrorstereo.sim.random_scene import random_object_scene
-    from mirrorstereo.sim.render import RenderOptions, render
+    from mirrorstereo.sim.rig_pairs import make_rig_pair, rig_pair_scene
 
+    # The chain of refine.data's rig pairs: the same cached calibration (simulated_calibration's defaults)
+    # and remap rectifier, so these pairs are the training generator's on other seeds.
     rig = load_rig(rig_path(settings.rig))
     sim_calib = simulated_calibration(rig, log=log)
     calib = sim_calib.calib
     maps = rectification_maps(calib)
     rectifier = RemapRectifier(*maps, frame_size=calib.frame_size)
-    left_valid, right_valid = rectifier.valid_masks()
+    left_valid = rectifier.valid_masks()[0]
 
     def load(i: int) -> EvalFrame:
         seed = settings.first_seed + i
-        scene = random_object_scene(seed, rig)
-        frame = render(rig, scene, RenderOptions(supersample=settings.supersample,
-                                                 noise_sigma=settings.noise_sigma, seed=seed))
-        left, right = rectifier(frame.image)
-        data = view_data_mask(left) & left_valid
-        truth = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], sim_calib.pose)
-        gt = np.where(data, truth.disparity_px, np.nan).astype(np.float32)
-        occluded = occlusion_from_disparity(gt, right_valid=right_valid & view_data_mask(right))
-        objects = {m.label: m for m in true_measurements(rig, scene, truth, sim_calib, maps)}
-        return EvalFrame(f"seed {seed}", left, right, gt, occluded, RigTruth(truth, data, objects))
+        pair = make_rig_pair(seed, rig, calib, rectifier, sim_calib.pose, photometric=settings.photometric,
+                             supersample=settings.supersample)
+        data = view_data_mask(pair.left_bgr) & left_valid
+        gt = np.where(pair.trusted & data, pair.disparity_px, np.nan).astype(np.float32)
+        # the true objects measured on the full truth, volumes against the wall alone (the scene's background)
+        objects = {m.label: m for m in true_measurements(rig, rig_pair_scene(seed, rig), pair, sim_calib, maps)}
+        return EvalFrame(f"seed {seed}", pair.left_bgr, pair.right_bgr, gt, pair.occluded,
+                         RigTruth(pair, data, objects))
 
     top = max_disparity_px(calib, settings.near_mm)
     return EvalDataset("rig", settings.count, top, functools.lru_cache(maxsize=None)(load), calib, rig)
@@ -583,9 +596,11 @@ def refine_variants(bundle_dir: str | os.PathLike, names: Sequence[str] = tuple(
     """Load the learned post-processings of a model folder.
 
     ``refine_torch`` loads ``refine.pt`` (:func:`mirrorstereo.refine.export.load_weights`) and feeds the
-    net's own ``input_names`` (``left``, ``disparity``, ``valid``, plus ``error`` where its ``init_args``
-    asks for it); ``refine_onnx`` and ``refine_int8`` run ``refine_dynamic.onnx`` and ``refine_int8.onnx``
-    in onnxruntime and feed the inputs the graph names.
+    net's own ``input_names``; ``refine_onnx`` and ``refine_int8`` run ``refine_dynamic.onnx`` and
+    ``refine_int8.onnx`` in onnxruntime and feed the inputs the graph names. Either way the features are
+    :func:`~mirrorstereo.match.refine_input.network_inputs` of those names, however many. Both run on
+    ``threads`` CPU threads (torch's process-wide count is set to it on the first call), so their times
+    compare.
 
     Args:
         bundle_dir: the model folder.
@@ -616,14 +631,17 @@ def refine_variants(bundle_dir: str | os.PathLike, names: Sequence[str] = tuple(
 def _torch_variant(path: Path, threads: int) -> RefineVariant:
     import torch
 
-    from mirrorstereo.refine.export import INPUT_NAMES, load_weights
+    from mirrorstereo.refine.export import load_weights
 
     net = load_weights(path)
-    names = tuple(getattr(net, "input_names", ()) or
-                  INPUT_NAMES + (("error",) if net.init_args.get("error_input") else ()))
+    names = tuple(net.input_names)  # the net's own inputs, in its call order
 
     def run(features: dict[str, np.ndarray]) -> np.ndarray:
-        torch.set_num_threads(threads)
+        # The ONNX sessions run on `threads`; torch's pool is process-wide (something else may have set
+        # it since), so it is checked on each call. Not put back after: resizing the pool on every frame
+        # would land in the frame's time.
+        if torch.get_num_threads() != threads:
+            torch.set_num_threads(threads)
         with torch.no_grad():
             return net(*(torch.from_numpy(features[n]) for n in names)).numpy()
 
@@ -687,25 +705,17 @@ def rig_metrics(result: Disparity, frame: EvalFrame, calib: Any) -> dict[str, An
         ``area_err_pct``, ``volume_err_pct``; NaN for an object no segment matched), ``objects_found``,
         ``objects_true``.
     """
-    from mirrorstereo.recon import depth_from_disparity, measure_objects, points_from_depth
-    from mirrorstereo.segment import match_objects, segment_objects
+    from mirrorstereo.recon import reconstruct_objects
+    from mirrorstereo.segment import match_objects
 
     rig = frame.rig
-    truth, data = rig.truth, rig.data_mask
-    valid = result.valid & data
-    depth = depth_from_disparity(result.disparity_px, valid, calib)
+    truth = rig.pair  # the full truth: depth and objects are not limited to the trusted pixels
+    recon = reconstruct_objects(frame.left_bgr, result, calib, rig.data_mask)
+    depth = recon.depth_mm
     known = np.isfinite(depth) & np.isfinite(truth.depth_mm) & (truth.depth_mm > 0)
     absrel = float(100 * np.mean(np.abs(depth[known] / truth.depth_mm[known] - 1))) if known.any() else math.nan
-    # The reconstruction chain after matching, as reconstruct_frame runs it: segment, depth, measure.
-    seg = segment_objects(frame.left_bgr, result, data_mask=data)
-    background = None
-    if seg.background is not None:
-        surface = seg.background.evaluate(depth.shape)
-        background = depth_from_disparity(surface, np.ones(depth.shape, bool), calib)
-    P = calib.left.P_rect
-    measured = {m.label: m for m in measure_objects(points_from_depth(depth, calib), seg.labels,
-                                                    (P[0, 0], P[1, 1]), background)}
-    score = match_objects(seg.labels, truth.object_id.astype(np.int32))
+    measured = {m.label: m for m in recon.objects}
+    score = match_objects(recon.labels, truth.object_id.astype(np.int32))
     errors: dict[str, list[float]] = {k: [] for k in _POOLED}
     found = 0
     for true_id, label in zip(score.truth_ids, score.assignment):
@@ -857,10 +867,10 @@ def _depth_table(config: AblationConfig, dataset: EvalDataset, measured: Callabl
             try:
                 for i in range(dataset.count):
                     frame = dataset.load(i)
-                    truth = frame.rig.truth
+                    truth = frame.rig.pair  # depth models against the full truth, trusted or not
                     if source == "ideal":
-                        d = np.nan_to_num(frame.gt_disparity_px, nan=0.0)
-                        valid = np.isfinite(frame.gt_disparity_px)
+                        d = np.nan_to_num(truth.disparity_px, nan=0.0)
+                        valid = np.isfinite(truth.disparity_px)
                     else:
                         result = measured(i)[0]
                         d, valid = result.disparity_px, result.valid & frame.rig.data_mask
@@ -1042,6 +1052,10 @@ def read_results_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
     return rows
 
 
+RIG_NOTE = ("Rig pairs (`make_rig_pair`, held-out seeds): disparity figures (EPE, bad-x, density, noc / occ) on "
+            "the **trusted** truth only, where the calibrated pinhole model of the convex views agrees with the "
+            "images' own correspondence within 1.5 px (elsewhere, mostly the periphery, f B / Z is not what a "
+            "matcher can see); depth abs-rel and the object errors against the full truth.")
 _MD_COLUMNS = (("EPE px", "epe_px", 2), ("bad-1 %", "bad1_pct", 1), ("bad-2 %", "bad2_pct", 1),
                ("bad-3 %", "bad3_pct", 1), ("bad-2 valid %", "bad2_valid_pct", 1), ("density %", "density_pct", 1),
                ("EPE noc / occ px", ("epe_noc_px", "epe_occ_px"), 2),
@@ -1069,8 +1083,10 @@ def format_markdown(rows: Sequence[Mapping[str, Any]], depth_rows: Sequence[Mapp
         columns = [c for c in _MD_COLUMNS if any(
             math.isfinite(r[k]) for r in subset for k in ((c[1],) if isinstance(c[1], str) else c[1]))]
         frames = sorted({int(r["frames"]) for r in subset})
-        lines += [f"## {name} ({'/'.join(map(str, frames))} frames)", "",
-                  "| matcher | post | " + " | ".join(c[0] for c in columns) + " |",
+        lines += [f"## {name} ({'/'.join(map(str, frames))} frames)", ""]
+        if name == "rig":
+            lines += [RIG_NOTE, ""]
+        lines += ["| matcher | post | " + " | ".join(c[0] for c in columns) + " |",
                   "|---|---|" + "---|" * len(columns)]
         for r in subset:
             cells = []
@@ -1139,7 +1155,7 @@ def write_figure(path: Path, rows: Sequence[Mapping[str, Any]], frame: EvalFrame
         ax.set_axis_off()
 
     show(0, 0, frame.left_bgr[:, :, ::-1], f"left ({frame.name})")
-    show(0, 1, gt, "ground truth", cmap=turbo, vmin=lo, vmax=hi)
+    show(0, 1, gt, "ground truth" if frame.rig is None else "trusted truth", cmap=turbo, vmin=lo, vmax=hi)
     for n, (method, npz) in enumerate(previews):
         if not npz.is_file():
             continue

@@ -148,6 +148,19 @@ def reconstruct_step(frame_path: str | os.PathLike, calib_path: str | os.PathLik
     return step, frame
 
 
+def edge_step(frame_path: str | os.PathLike, bundle_dir: str | os.PathLike
+              ) -> tuple[Callable[[np.ndarray], object], np.ndarray]:
+    """(step, frame) for :func:`soak_frames` through the edge runtime: one
+    :class:`~mirrorstereo.runtime.pipeline.EdgePipeline` call (remap, SGM, fill, refine.onnx, depth,
+    cloud, segments, measurements) per frame, as ``mirrorstereo stream`` runs it."""
+    from mirrorstereo.io import read_image
+    from mirrorstereo.runtime.bundle import Bundle
+    from mirrorstereo.runtime.pipeline import EdgePipeline
+
+    pipeline = EdgePipeline(Bundle.load(bundle_dir))
+    return pipeline, read_image(frame_path)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mirrorstereo.eval.soak", description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=1000, help="frames after the warm-up (default 1000)")
@@ -156,8 +169,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--calib", default=str(EXAMPLE / "rig-calib.yaml"))
     parser.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default="sgm")
     parser.add_argument("--limit-mib", type=float, default=5.0, help="allowed growth after the warm-up (default 5)")
+    parser.add_argument("--bundle", default=None,
+                        help="run the streaming edge runtime (EdgePipeline with refine.onnx) of this bundle "
+                             "instead (its own calibration; --calib and --matcher are ignored)")
     args = parser.parse_args(argv)
-    step, frame = reconstruct_step(args.frame, args.calib, args.matcher)
+    if args.bundle is not None:
+        step, frame = edge_step(args.frame, args.bundle)
+    else:
+        step, frame = reconstruct_step(args.frame, args.calib, args.matcher)
     result = soak_frames(step, frame, args.frames, args.warmup)
     verdict = "ok" if result.growth_mib < args.limit_mib else "FAIL"
     print(f"soak: {result.frames} frames after {result.warmup} warm-up: resident growth {result.growth_mib:+.2f} MiB "

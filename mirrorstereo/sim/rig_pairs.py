@@ -54,6 +54,7 @@ from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.sim.pairs import _sensor_noise
 from mirrorstereo.sim.random_scene import random_object_scene
 from mirrorstereo.sim.render import RenderOptions, render
+from mirrorstereo.sim.scene import SceneSpec
 from mirrorstereo.sim.truth import rectified_truth
 
 # A right pixel hides the left pixel's point when it sees a surface at least this much nearer, in
@@ -101,6 +102,8 @@ class RigPair:
             :data:`TRUST_TOLERANCE_PX` of the pixel (occluded pixels with truth cannot be checked and
             count as trusted). False where the pinhole model of the convex view is off (its periphery,
             beyond the boards' depth): a matcher cannot find f B / Z there, so training leaves it out.
+        points_mm: (h, w, 3) float32 true points in the rectified left camera frame, mm, NaN where no truth
+            (what evaluation measures objects on); None when made without them.
     """
 
     left_bgr: np.ndarray
@@ -110,6 +113,7 @@ class RigPair:
     object_id: np.ndarray
     depth_mm: np.ndarray
     trusted: np.ndarray
+    points_mm: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         check_shape(self.left_bgr, ("h", "w", 3), "left_bgr")
@@ -117,6 +121,8 @@ class RigPair:
         check_shape(self.right_bgr, size + (3,), "right_bgr")
         for name in ("disparity_px", "occluded", "object_id", "depth_mm", "trusted"):
             check_shape(getattr(self, name), size, name)
+        if self.points_mm is not None:
+            check_shape(self.points_mm, size + (3,), "points_mm")
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -220,15 +226,8 @@ def make_rig_pair(seed: int, rig: RigSpec, calib: RigCalibration, rectifier: Map
         ValueRangeError: a negative seed, or ``objects`` outside 1..4.
         ValueError: the scene could not place its objects in both views (a rig with narrow views).
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueRangeError(f"seed: expected a non-negative integer, got {seed!r}")
-    fewest, most = (int(n) for n in objects)
-    if not 1 <= fewest <= most <= 4:
-        raise ValueRangeError(f"objects: expected (fewest, most) within 1..4, got {tuple(objects)}")
-    # The scene draws from default_rng(seed); the camera from its own stream of the same seed.
-    rng = np.random.default_rng([int(seed), 0x52494750])
-    count = int(rng.integers(fewest, most + 1))
-    scene = random_object_scene(int(seed), rig, count=count, allow_occlusion=allow_occlusion)
+    rng = _pair_rng(seed)
+    scene = _scene(rng, seed, rig, objects, allow_occlusion)
     options, noise_sigma = _camera(rng, photometric, supersample, threads)
     frame = render(rig, scene, options)
 
@@ -239,7 +238,35 @@ def make_rig_pair(seed: int, rig: RigSpec, calib: RigCalibration, rectifier: Map
     right_truth = rectified_truth(frame.points_mm, frame.object_id, calib, rectifier.right, pose)
     occluded = occluded_in_right(truth.disparity_px, right_truth.disparity_px)
     trusted = _trusted(truth.disparity_px, right_truth.points_mm, occluded, calib)
-    return RigPair(left, right, truth.disparity_px, occluded, truth.object_id, truth.depth_mm, trusted)
+    return RigPair(left, right, truth.disparity_px, occluded, truth.object_id, truth.depth_mm, trusted,
+                   truth.points_mm)
+
+
+def _pair_rng(seed: int) -> np.random.Generator:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueRangeError(f"seed: expected a non-negative integer, got {seed!r}")
+    # The scene draws from default_rng(seed); the object count and the camera from this stream of the seed.
+    return np.random.default_rng([int(seed), 0x52494750])
+
+
+def _scene(rng: np.random.Generator, seed: int, rig: RigSpec, objects: tuple[int, int], allow_occlusion: bool
+           ) -> SceneSpec:
+    fewest, most = (int(n) for n in objects)
+    if not 1 <= fewest <= most <= 4:
+        raise ValueRangeError(f"objects: expected (fewest, most) within 1..4, got {tuple(objects)}")
+    count = int(rng.integers(fewest, most + 1))
+    return random_object_scene(int(seed), rig, count=count, allow_occlusion=allow_occlusion)
+
+
+def rig_pair_scene(seed: int, rig: RigSpec, *, objects: tuple[int, int] = (1, 4), allow_occlusion: bool = True
+                   ) -> SceneSpec:
+    """The scene :func:`make_rig_pair` renders for ``seed`` with the same ``rig``, ``objects`` and
+    ``allow_occlusion`` (what evaluation needs beyond the pair: e.g. the wall alone, for true volumes).
+
+    Raises:
+        ValueRangeError: a negative seed, or ``objects`` outside 1..4.
+    """
+    return _scene(_pair_rng(seed), seed, rig, objects, allow_occlusion)
 
 
 def _trusted(disparity_px: np.ndarray, right_points_mm: np.ndarray, occluded: np.ndarray,
@@ -275,4 +302,5 @@ def rig_pairs(seeds: Iterable[int], rig: RigSpec, calib: RigCalibration, rectifi
         yield make_rig_pair(seed, rig, calib, rectifier, pose, **options)
 
 
-__all__ = ["OCCLUSION_TOLERANCE_PX", "TRUST_TOLERANCE_PX", "MapRectifier", "RigPair", "make_rig_pair", "occluded_in_right", "rig_pairs"]
+__all__ = ["OCCLUSION_TOLERANCE_PX", "TRUST_TOLERANCE_PX", "MapRectifier", "RigPair", "make_rig_pair",
+           "occluded_in_right", "rig_pair_scene", "rig_pairs"]

@@ -212,17 +212,33 @@ def test_bad_configs_fail_in_one_line_with_exit_2(tmp_path, capsys, change, mess
 
 
 def test_rig_scenes_give_depth_and_object_figures(tmp_path):
-    # one rendered scene through the default rig (calibration from rendered boards, cached on disk)
+    # one rig pair through the default rig (make_rig_pair; calibration from rendered boards, cached on disk)
+    from mirrorstereo.recon import max_disparity_px
+    from mirrorstereo.refine.data import _rig_chain
+    from mirrorstereo.segment import view_data_mask
+    from mirrorstereo.sim.rig_pairs import make_rig_pair
+
     config = AblationConfig(matchers=(MatcherEntry("sgm", window_size_px=3),), post=("none", "scanline"),
                             datasets=("rig",))
-    config = dataclasses.replace(config, data=dataclasses.replace(
-        config.data, rig=RigData(count=1, supersample=1)))
+    config = dataclasses.replace(config, data=dataclasses.replace(config.data, rig=RigData(count=1)))
     result = run_ablation(config, tmp_path, progress=False)
     none, filled = (_row(result, "rig", "sgm", p) for p in ("none", "scanline"))
     assert none["objects_true"] >= 1 and none["objects_found"] >= 1
-    # depth over every pixel with a value (wall, rims and mismatches too): measured 2.0 % on seed 9 100 000;
-    # the centroid distance within 5 % as in tests/recon/test_measure.py
+    # depth over every pixel with a value and a true depth (wall, rims, mismatches and the untrusted
+    # periphery too): measured 2.2 % on seed 9 100 000; the centroid distance within 5 % as in
+    # tests/recon/test_measure.py
     assert none["depth_absrel_pct"] < 5 and none["distance_err_pct"] < 5
+    # the disparity figures are the trusted truth's: the training chain's pair of the same seed, scored directly
+    rig, calib, rectifier, pose = _rig_chain("default")
+    pair = make_rig_pair(config.data.rig.first_seed, rig, calib, rectifier, pose)
+    measured = match(pair.left_bgr, pair.right_bgr, config.matchers[0].config(max_disparity_px(calib, 400.0)))
+    data = view_data_mask(pair.left_bgr) & rectifier.valid_masks()[0]
+    trusted = np.where(pair.trusted & data, pair.disparity_px, np.nan)
+    assert none["bad2_pct"] == pytest.approx(bad(measured.disparity_px, trusted, measured.valid, 2.0), rel=1e-9)
+    assert none["density_pct"] == pytest.approx(density(measured.valid, np.isfinite(trusted)), rel=1e-9)
+    # ... which leaves out pixels that the full truth has and no matcher finds
+    full = np.where(data, pair.disparity_px, np.nan)
+    assert bad(measured.disparity_px, full, measured.valid, 2.0) > none["bad2_pct"]
     assert 0 < none["density_pct"] < filled["density_pct"]
     assert none["bad2_occ_pct"] > none["bad2_noc_pct"]
     ideal = {r["model"]: r for r in result.depth_rows if r["disparity"] == "ideal"}
@@ -234,6 +250,39 @@ def test_rig_scenes_give_depth_and_object_figures(tmp_path):
     assert to_mapping(load_ablation_config(tmp_path / "config.yaml")) == to_mapping(config)
 
 
+def test_refine_variants_feed_every_input_the_model_names(tmp_path):
+    # a stand-in with five inputs (error and candidates besides left, disparity, valid): torch and onnxruntime
+    # feed what the model names, agree, and torch runs on the configured threads (as onnxruntime does)
+    import torch
+
+    from mirrorstereo.refine import RefineNet
+    from mirrorstereo.refine.export import export_onnx, save_weights
+
+    torch.manual_seed(0)
+    net = RefineNet(max_disparity_px=16.0, channels=(4, 8, 8), context_dilations=(1,), error_input=True,
+                    candidates=True).eval()
+    with torch.no_grad():
+        torch.nn.init.normal_(net.head.weight, std=0.05)
+    save_weights(net, tmp_path / "refine.pt")
+    export_onnx(net, tmp_path / "refine_dynamic.onnx", size=(64, 48), dynamic=True)
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(3)
+        variants = refine_variants(tmp_path, ["refine_torch", "refine_onnx"], threads=1)
+        assert {n: v.input_names for n, v in variants.items()} == {n: net.input_names for n in variants}
+        assert len(net.input_names) == 5
+        pair = make_pair(9_000_001, (96, 64), 16)
+        measured = match(pair.left_bgr, pair.right_bgr, MatcherEntry("sgm", window_size_px=3).config(16))
+        filled = fill_scanline_background(measured)
+        torch.set_num_threads(3)  # something else changed torch's pool: the next call sets it back
+        out = {n: v(pair.left_bgr, pair.right_bgr, filled, measured.valid).disparity_px for n, v in variants.items()}
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    np.testing.assert_allclose(out["refine_torch"], out["refine_onnx"], atol=1e-4)
+    assert np.abs(out["refine_onnx"] - filled.disparity_px).max() > 0.1  # the stand-in is not the identity
+
+
 def test_default_config_is_the_full_grid():
     config = load_ablation_config(CONFIG_ROOT / "ablation" / "default.yaml")
     assert [m.name for m in config.matchers] == ["sad", "ssd", "sgm", "graphcut"]
@@ -241,3 +290,5 @@ def test_default_config_is_the_full_grid():
     assert config.datasets == ("pairs", "rig", "motorcycle")
     # held-out seeds: far from training (0...) and validation (1 000 000...)
     assert config.data.pairs.first_seed >= 9_000_000 and config.data.rig.first_seed >= 9_000_000
+    with pytest.raises(ValueError, match="rig.first_seed"):  # rig pairs in training share those seeds
+        RigData(first_seed=1_000_005)

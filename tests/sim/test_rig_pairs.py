@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mirrorstereo.check import ValueRangeError
-from mirrorstereo.sim.rig_pairs import OCCLUSION_TOLERANCE_PX, RigPair, make_rig_pair, rig_pairs
+from mirrorstereo.sim.rig_pairs import OCCLUSION_TOLERANCE_PX, RigPair, make_rig_pair, rig_pair_scene, rig_pairs
 from tests.conftest import calibrated_chain
 
 SEED = 2  # four objects in front of the wall
@@ -70,6 +70,11 @@ def test_shapes_dtypes_and_nan_exactly_where_no_truth():
     left_valid = rectifier.valid_masks()[0]
     assert np.array_equal(no_truth, ~left_valid)
     assert set(np.unique(pair.object_id)) == {-1, 0, 1, 2, 3, 4}
+    # the scene is rig_pair_scene's (the wall, then the objects in id order); the points carry the depth
+    scene = rig_pair_scene(SEED, rig)
+    assert [o.background for o in scene.objects] == [True, False, False, False, False]
+    assert pair.points_mm.shape == (h, w, 3) and np.array_equal(np.isnan(pair.points_mm[..., 2]), no_truth)
+    np.testing.assert_array_equal(pair.points_mm[..., 2], pair.depth_mm)
     # the matched convention: f B / Z minus the rectified principal points' offset (29 px on this rig)
     expected = calib.focal_px * calib.baseline_mm / pair.depth_mm.astype(np.float64) - calib.disparity_offset_px
     np.testing.assert_allclose(pair.disparity_px[~no_truth], expected[~no_truth], rtol=1e-5)

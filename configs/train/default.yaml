@@ -1,18 +1,21 @@
 # The shipped RefineNet: trains from scratch on 2 CPU cores in under 30 minutes (max_time guards it).
 #   python -m train fit --config configs/train/default.yaml
-# 2000 simulated 256 x 192 pairs and their SGM disparity are generated once into runs/cache (about a
-# minute with 2 processes, 1.3 GB), then read from memory: on a CPU the data, not the network, is what
-# costs. The network is fully convolutional, so it runs at any view size afterwards (export: 320 x 240).
+# 2000 simulated 256 x 192 pairs (a quarter of them ray traced through the calibrated default rig and
+# rectified, the rest fast layered pairs) and their SGM disparity are generated once into runs/cache
+# (a few minutes with 2 processes, ~1.5 GB), then read from memory: on a CPU the data, not the network,
+# is what costs. The network is fully convolutional, so it runs at any view size afterwards.
 seed_everything: 0
 trainer:
   accelerator: cpu
   devices: 1
   strategy: auto
-  max_epochs: 32  # 8000 steps, about 0.12 s each on 2 quiet cores: ~17 min, plus ~1 min of data
-  max_time: "00:00:27:00"
+  max_epochs: 20  # 5000 steps, about 0.28 s each on 2 quiet cores: ~24 min, plus the data (~5 min, once)
+  max_time: "00:00:29:00"  # a guard only: the run is decided by max_epochs (a time limit would not be reproducible)
   check_val_every_n_epoch: 2
   log_every_n_steps: 25
   default_root_dir: runs/default
+  plugins:  # checkpoints are written to a temporary name and renamed: a kill never leaves half a file
+    - class_path: mirrorstereo.refine.checkpoint_io.AtomicCheckpointIO
   logger:
     class_path: pytorch_lightning.loggers.TensorBoardLogger
     init_args:
@@ -39,6 +42,8 @@ model:
       channels: [16, 24, 32]
       context_dilations: [1, 2, 4]
       select: true
+      error_input: true  # the photometric error of the initial disparity
+      candidates: true   # choose among exact values (input, nearer neighbour, interpolation, regressed)
   optimizer:
     class_path: torch.optim.AdamW
     init_args:
@@ -47,7 +52,7 @@ model:
   scheduler:
     class_path: torch.optim.lr_scheduler.CosineAnnealingLR
     init_args:
-      T_max: 8000  # steps: 32 epochs x 250 batches
+      T_max: 5000  # steps: 20 epochs x 250 batches
       eta_min: 0.00005
   hole_weight: 2.0
   beta_px: 1.0
@@ -56,13 +61,15 @@ model:
   keep_tolerance_px: 1.0
 data:
   size: [256, 192]
-  max_disparity_px: 48
+  max_disparity_px: 64
   matcher:
     name: sgm
-    max_disparity_px: 48
+    max_disparity_px: 64
     window_size_px: 5
   fill: scanline
   photometric: true
+  rig: default
+  rig_fraction: 0.25
   train_seed: 0
   train_pairs: 2000
   val_seed: 1000000

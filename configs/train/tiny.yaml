@@ -11,6 +11,8 @@ trainer:
   log_every_n_steps: 6
   enable_model_summary: false
   default_root_dir: runs/tiny
+  plugins:  # checkpoints are written to a temporary name and renamed: a kill never leaves half a file
+    - class_path: mirrorstereo.refine.checkpoint_io.AtomicCheckpointIO
   logger:
     class_path: pytorch_lightning.loggers.CSVLogger
     init_args:

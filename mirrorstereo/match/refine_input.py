@@ -10,6 +10,11 @@ Every feature is a (1, C, H, W) float32 array named as the ONNX input that takes
   of the left view and the right view sampled at x - d (bilinear), box-averaged over 5 x 5 px. Where
   the initial value is right this is sensor noise; where it is wrong (an occlusion filled from the
   wrong side, a mismatch) it is usually large, a cue the left image alone does not give.
+* ``candidates``: (1, 2, H, W) px, two more values a hole may take, from its row's nearest measured
+  neighbours: the *nearer* one (the larger disparity; the scanline fill in ``disparity`` takes the
+  smaller, the background) and their linear interpolation across the hole (a surface the hole lies on).
+  At measured pixels both are the pixel's own value. A network that picks among exact values, instead
+  of regressing one, keeps the edges sharp: the choice, not a blend, is what lowers bad-2.
 
 A model asks for a subset by name (its ONNX inputs); :func:`network_inputs` computes the ones asked for.
 
@@ -22,7 +27,7 @@ Example:
     >>> filled = Disparity(np.full((20, 40), 3.0, np.float32), np.ones((20, 40), bool))
     >>> inputs = network_inputs(left, right, filled, filled.valid)
     >>> sorted(inputs), inputs["left"].shape, float(inputs["error"][0, 0, 10, 20])
-    (['disparity', 'error', 'left', 'valid'], (1, 3, 20, 40), 0.0)
+    (['candidates', 'disparity', 'error', 'left', 'valid'], (1, 3, 20, 40), 0.0)
 """
 
 from __future__ import annotations
@@ -35,7 +40,8 @@ import numpy as np
 from mirrorstereo.check import InputError, check_shape
 from mirrorstereo.match.disparity import Disparity
 
-FEATURES = ("left", "disparity", "valid", "error")
+FEATURES = ("left", "disparity", "valid", "error", "candidates")
+FEATURE_CHANNELS = {"left": 3, "disparity": 1, "valid": 1, "error": 1, "candidates": 2}  # C of each (1, C, H, W)
 OUTPUT_NAME = "refined"
 ERROR_WINDOW_PX = 5
 
@@ -56,6 +62,37 @@ def warp_error(left_bgr: np.ndarray, right_bgr: np.ndarray, disparity_px: np.nda
     return cv2.blur(diff, (ERROR_WINDOW_PX, ERROR_WINDOW_PX))
 
 
+def row_candidates(disparity_px: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """The ``candidates`` feature: (2, H, W) float32 px, [nearer neighbour, interpolation] (see the module
+    docstring); 0 on a row without any measured pixel.
+
+    Args:
+        disparity_px: (H, W) float32 px; read where ``valid``.
+        valid: (H, W) bool, the measured pixels.
+
+    Example:
+        >>> d = np.array([[4.0, 0, 0, 10.0, 0]], np.float32)
+        >>> row_candidates(d, d > 0)[:, 0].tolist()  # a hole between 4 and 10, then one open to the right
+        [[4.0, 10.0, 10.0, 10.0, 10.0], [4.0, 6.0, 8.0, 10.0, 10.0]]
+    """
+    height, width = disparity_px.shape
+    columns = np.broadcast_to(np.arange(width), (height, width))
+    rows = np.arange(height)[:, None]
+    left_col = np.maximum.accumulate(np.where(valid, columns, -1), axis=1)
+    right_col = np.minimum.accumulate(np.where(valid, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    has_left, has_right = left_col >= 0, right_col < width
+    from_left = disparity_px[rows, np.clip(left_col, 0, width - 1)]
+    from_right = disparity_px[rows, np.clip(right_col, 0, width - 1)]
+    # one-sided holes take the side they have; a row without any measurement gets 0
+    from_left = np.where(has_left, from_left, np.where(has_right, from_right, 0.0))
+    from_right = np.where(has_right, from_right, from_left)
+    nearer = np.maximum(from_left, from_right)
+    span = np.maximum(right_col - left_col, 1)
+    t = np.where(has_left & has_right, (columns - left_col) / span, 0.0)
+    interpolated = from_left + t * (from_right - from_left)
+    return np.stack([nearer, interpolated]).astype(np.float32)
+
+
 def network_inputs(left_bgr: np.ndarray, right_bgr: np.ndarray, filled: Disparity, measured_valid: np.ndarray,
                    names: Iterable[str] = FEATURES) -> dict[str, np.ndarray]:
     """The refinement's inputs for one rectified pair.
@@ -68,7 +105,7 @@ def network_inputs(left_bgr: np.ndarray, right_bgr: np.ndarray, filled: Disparit
         names: the features to compute (a subset of :data:`FEATURES`).
 
     Returns:
-        {name: (1, C, H, W) float32 array}, C = 3 for ``left``, else 1.
+        {name: (1, C, H, W) float32 array}, C = 3 for ``left``, 2 for ``candidates``, else 1.
 
     Raises:
         InputError: an unknown feature name.
@@ -93,4 +130,7 @@ def network_inputs(left_bgr: np.ndarray, right_bgr: np.ndarray, filled: Disparit
         out["valid"] = np.asarray(measured_valid, dtype=np.float32)[None, None]
     if "error" in names:
         out["error"] = warp_error(left_bgr, right_bgr, disparity)[None, None]
+    if "candidates" in names:
+        measured = np.asarray(measured_valid, dtype=bool)
+        out["candidates"] = row_candidates(disparity, measured)[None]
     return out

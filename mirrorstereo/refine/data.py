@@ -54,6 +54,8 @@ class RefineSample(NamedTuple):
         occluded: (1, H, W) bool, left pixels hidden in the right view.
         error: (1, H, W) float32 in [0, 1], the photometric error of ``disparity``
             (:func:`mirrorstereo.match.refine_input.warp_error`).
+        candidates: (2, H, W) float32 px, the row neighbours' candidates
+            (:func:`mirrorstereo.match.refine_input.row_candidates`).
     """
 
     left: torch.Tensor
@@ -62,6 +64,7 @@ class RefineSample(NamedTuple):
     gt: torch.Tensor
     occluded: torch.Tensor
     error: torch.Tensor
+    candidates: torch.Tensor
 
     def inputs(self, names: tuple[str, ...]) -> tuple[torch.Tensor, ...]:
         """The network inputs ``names`` (a :attr:`RefineNet.input_names`), in that order."""
@@ -188,7 +191,7 @@ def to_sample(item: RefineItem) -> RefineSample:
 
     return RefineSample(*(torch.from_numpy(features[name][0]) for name in ("left", "disparity", "valid")),
                         plane(item.gt_px, torch.float32), plane(item.occluded, torch.bool),
-                        torch.from_numpy(features["error"][0]))
+                        torch.from_numpy(features["error"][0]), torch.from_numpy(features["candidates"][0]))
 
 
 class PairDataset(Dataset):

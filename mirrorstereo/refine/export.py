@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from mirrorstereo.check import InputError
-from mirrorstereo.io.atomic import atomic_path
+from mirrorstereo.io.atomic import atomic_path, check_writable
 from mirrorstereo.refine.net import RefineNet
 
 from mirrorstereo.match.refine_input import OUTPUT_NAME
@@ -59,15 +59,33 @@ def load_refinenet(checkpoint: str | os.PathLike, trusted: bool = False) -> Refi
     try:
         state = torch.load(path, map_location="cpu", weights_only=not trusted)
     except pickle.UnpicklingError as err:
+        import zipfile
+
+        if not zipfile.is_zipfile(path):  # torch >= 1.6 writes a zip: this is a damaged or foreign file
+            raise InputError(f"{path}: not a readable torch file ({_first_line(err)})") from None
         raise InputError(f"{path}: checkpoint holds pickled objects; load it with trusted=True only if you trust "
-                         f"the file ({str(err).splitlines()[0]})") from err
+                         f"the file ({_first_line(err)})") from err
+    except Exception as err:  # torch raises zip, EOF and runtime errors for an empty, cut or foreign file
+        raise InputError(f"{path}: not a readable torch file ({_first_line(err)})") from None
     spec = state.get("refine_net") if isinstance(state, dict) else None
-    if not spec or "init_args" not in spec:
+    if not isinstance(spec, dict) or not isinstance(spec.get("init_args"), dict) \
+            or not isinstance(state.get("state_dict"), dict):
         raise InputError(f"{path}: not a RefineModule checkpoint (no 'refine_net' entry)")
-    net = RefineNet(**spec["init_args"])
+    try:
+        net = RefineNet(**spec["init_args"])
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{path}: refine_net.init_args: {_first_line(err)}") from None
     weights = {k[len("net."):]: v for k, v in state["state_dict"].items() if k.startswith("net.")}
-    net.load_state_dict(weights)
+    try:
+        net.load_state_dict(weights)
+    except RuntimeError as err:
+        raise InputError(f"{path}: weights do not fit RefineNet({spec['init_args']}): {_first_line(err)}") from None
     return net.eval()
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0][:200] if text else type(err).__name__
 
 
 def save_weights(net: RefineNet, path: str | os.PathLike) -> Path:
@@ -116,7 +134,8 @@ def example_inputs(size: tuple[int, int], max_disparity_px: float, seed: int = 0
     disparity = torch.rand(batch, 1, height, width, generator=generator) * max_disparity_px
     valid = (torch.rand(batch, 1, height, width, generator=generator) > 0.3).float()
     error = torch.rand(batch, 1, height, width, generator=generator) * 0.2
-    planes = {"left": left, "disparity": disparity, "valid": valid, "error": error}
+    candidates = torch.rand(batch, 2, height, width, generator=generator) * max_disparity_px
+    planes = {"left": left, "disparity": disparity, "valid": valid, "error": error, "candidates": candidates}
     return tuple(planes[name] for name in names)
 
 
@@ -252,8 +271,10 @@ def export_refine(checkpoint: str | os.PathLike, out_dir: str | os.PathLike, siz
         {"static": path, "dynamic": path, "static_parity_px": float, "dynamic_parity_px": float,
         "max_disparity_px": float, "input_names": tuple of str}.
     """
+    check_writable(out_dir, folder=True)
     net = load_refinenet(checkpoint, trusted)
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     static = export_onnx(net, out_dir / "refine.onnx", size, dynamic=False)
     dynamic = export_onnx(net, out_dir / "refine_dynamic.onnx", size, dynamic=True)
     return {"static": static, "dynamic": dynamic, "static_parity_px": parity(static, net, size),

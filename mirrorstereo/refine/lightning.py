@@ -33,8 +33,8 @@ from mirrorstereo.check import ConfigError, MirrorStereoError, ValueRangeError
 from mirrorstereo.eval.metrics import bad, density, epe
 from mirrorstereo.match import MatcherConfig
 from mirrorstereo.refine.data import Fill, PairDataset, RefineSample
-from mirrorstereo.refine.loss import keep_loss, refine_loss
-from mirrorstereo.refine.net import RefineNet
+from mirrorstereo.refine.loss import choice_loss, keep_loss, refine_loss
+from mirrorstereo.refine.net import MASKED_LOGIT, RefineNet
 
 BAD_THRESHOLD_PX = 2.0  # the project's headline bad-N metric
 
@@ -123,9 +123,9 @@ class RefineModule(pl.LightningModule):
         hole_weight: loss weight of pixels the matcher left invalid (see :func:`refine_loss`).
         beta_px: the loss's error scale, px (see :func:`refine_loss`).
         loss: ``smooth_l1`` or ``log_l1`` (see :func:`refine_loss`).
-        keep_weight: weight of :func:`keep_loss` (the network's keep-or-replace choice) against the
-            disparity loss of its candidate.
-        keep_tolerance_px: the input counts as right within this error, px.
+        keep_weight: weight of the choice's loss (:func:`keep_loss` for keep-or-replace, :func:`choice_loss`
+            for a ``candidates`` network) against the disparity loss of the regressed value.
+        keep_tolerance_px: a value counts as right within this error, px.
     """
 
     def __init__(self, net: RefineNet, optimizer: OptimizerCallable = torch.optim.AdamW,
@@ -156,6 +156,15 @@ class RefineModule(pl.LightningModule):
 
     def compute_loss(self, batch: RefineSample) -> tuple[torch.Tensor, torch.Tensor]:
         """(refined disparity, loss) of a batch."""
+        if self.net.candidates:  # a choice among exact values: supervise the regressed one and the choice
+            values, logits = self.net.choices(*batch.inputs(self.net.input_names))
+            loss = refine_loss(values[:, -1:], batch.gt, batch.valid, hole_weight=self.hole_weight,
+                               beta_px=self.beta_px, kind=self.loss_kind)
+            if self.keep_weight > 0:
+                loss = loss + self.keep_weight * choice_loss(logits, values, batch.gt,
+                                                             tolerance_px=self.keep_tolerance_px,
+                                                             allowed=logits > MASKED_LOGIT / 2)
+            return values.gather(1, logits.argmax(dim=1, keepdim=True)), loss
         if not self.net.select:  # a soft blend: supervise the output itself
             prediction = self(*batch.inputs(self.net.input_names))
             return prediction, refine_loss(prediction, batch.gt, batch.valid, hole_weight=self.hole_weight,

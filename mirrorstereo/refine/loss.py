@@ -91,3 +91,46 @@ def keep_loss(keep_logit: torch.Tensor, disparity: torch.Tensor, gt: torch.Tenso
     sign = torch.where(right, 1.0, -1.0)
     hinge = F.relu(margin - sign * keep_logit) * has_gt
     return hinge.sum() / has_gt.sum().clamp_min(1)
+
+
+def choice_loss(logits: torch.Tensor, values: torch.Tensor, gt: torch.Tensor, *, tolerance_px: float = 1.0,
+                allowed: torch.Tensor | None = None) -> torch.Tensor:
+    """Cross-entropy of a candidates RefineNet's choice: all probability on the values that are right.
+
+    A value within ``tolerance_px`` of the truth is right; several may be (e.g. the input and the
+    interpolation of a smooth surface), and the loss is ``-log`` of their summed probability, so the
+    network is free to prefer any of them. Where none is right, the nearest value is the target.
+
+    Args:
+        logits: (B, K, H, W) float, the network's per-value logits.
+        values: (B, K, H, W) float px, the values they choose among.
+        gt: (B, 1, H, W) float px; NaN or inf: no ground truth (left out).
+        tolerance_px: a value counts as right within this error, px (> 0).
+        allowed: optional (B, K, H, W) bool, the values the network may pick at each pixel (its other
+            logits are masked); a value it may not pick is never a target, however right it is (else the
+            loss would ask for probability on a masked logit: ~1e4 per pixel).
+
+    Returns:
+        () float tensor, averaged over the pixels with ground truth; 0 (with a gradient) where none has.
+
+    Example:
+        >>> values = torch.tensor([[[[0.0]], [[5.0]]]])  # two values at one pixel; the truth is 5
+        >>> big = torch.tensor([[[[0.0]], [[20.0]]]])
+        >>> float(choice_loss(big, values, torch.tensor([[[[5.0]]]]))) < 1e-6
+        True
+    """
+    if logits.shape != values.shape or gt.shape[1] != 1 or gt.shape[2:] != values.shape[2:]:
+        raise ShapeError(f"logits, values, gt: expected (B, K, H, W), (B, K, H, W), (B, 1, H, W), got "
+                         f"{tuple(logits.shape)}, {tuple(values.shape)}, {tuple(gt.shape)}")
+    if not tolerance_px > 0:
+        raise ValueRangeError(f"choice_loss: expected tolerance_px > 0, got {tolerance_px}")
+    has_gt = torch.isfinite(gt)
+    error = (values - torch.where(has_gt, gt, 0.0)).abs().detach()
+    if allowed is not None:
+        error = torch.where(allowed, error, torch.full_like(error, float("inf")))
+    right = error <= tolerance_px
+    nearest = error == error.min(dim=1, keepdim=True).values
+    target = torch.where(right.any(dim=1, keepdim=True), right, nearest)
+    chosen = torch.logsumexp(logits.masked_fill(~target, float("-inf")), dim=1, keepdim=True)
+    per_pixel = (torch.logsumexp(logits, dim=1, keepdim=True) - chosen) * has_gt
+    return per_pixel.sum() / has_gt.sum().clamp_min(1)

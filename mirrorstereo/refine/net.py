@@ -9,6 +9,8 @@ Input format (all float32, the rectified left view is the reference):
   the value was filled or is missing.
 * ``error`` (only with ``error_input``): (B, 1, H, W) in [0, 1], the photometric error of ``disparity``
   (:func:`mirrorstereo.match.refine_input.warp_error`: left view against the right view warped by it).
+* ``candidates`` (only with ``candidates``): (B, 2, H, W) px, a hole's nearer row neighbour and the
+  interpolation across it (:func:`mirrorstereo.match.refine_input.row_candidates`).
 
 The inputs of a network are named by :attr:`RefineNet.input_names`, as its ONNX inputs are.
 
@@ -18,8 +20,13 @@ candidate elsewhere (``select``; else a soft blend). A convex loss on the output
 network average where the input may be right or far off, wrong either way: in 160 x 120 experiments
 bad-2 rose by 4 points while the EPE fell by 15 %; training the choice with its own loss
 (:func:`~mirrorstereo.refine.loss.keep_loss`) cut the bad-2 rise to 2.4 points at the same EPE.
-Disparities are divided by ``max_disparity_px`` inside, so the weights do not depend on the disparity
-range. Any H, W works: inputs are padded to a multiple of the total stride (8) and the outputs cropped
+With ``candidates`` (the shipped model) the choice has four options instead of two: at a hole, the input
+(the background fill), the nearer neighbour or the interpolation, all exact values; at a measured pixel,
+its value or the regressed correction. Trained with :func:`~mirrorstereo.refine.loss.choice_loss`, it
+picks exactly one, so edges stay sharp (an earlier variant that also let holes take the regressed value chose it almost
+everywhere, and on Middlebury holes that value was right less often than the background fill: 69 % vs
+74 % within 2 px). Disparities are divided by ``max_disparity_px`` inside, so the weights do not depend
+on the disparity range. Any H, W works: inputs are padded to a multiple of the total stride (8) and the outputs cropped
 back exactly.
 
 Layout (a shallow U-Net): a stride-2 stem to 1/2, an encoder to 1/4 and 1/8, a dilated residual
@@ -49,6 +56,8 @@ from mirrorstereo.check import ShapeError, ValueRangeError, check_positive, chec
 from mirrorstereo.refine.padding import InputPadder
 
 STRIDE = 8  # three stride-2 stages
+CHOICES = ("input", "nearer", "interpolated", "regressed")  # the values a ``candidates`` network picks from
+MASKED_LOGIT = -1e4  # the logit of a value a pixel may not pick (finite: exports and softmax stay NaN-free)
 
 
 def _conv(in_channels: int, out_channels: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
@@ -86,12 +95,16 @@ class RefineNet(nn.Module):
         context_dilations: one residual block at 1/8 per entry, with that dilation.
         select: True: each output pixel is either the input or the candidate (hard choice by the
             keep-logit); False: a soft blend of the two.
-        error_input: True: a fourth input, the photometric error of the initial disparity.
+        error_input: True: an input plane with the photometric error of the initial disparity.
+        candidates: True: choose among exact values instead of keep-or-replace: an input with the row
+            neighbours' candidates (:func:`mirrorstereo.match.refine_input.row_candidates`) and, per
+            pixel, logits over :data:`CHOICES` (the input, the nearer neighbour, the interpolation, the
+            regressed value); the output is the value with the largest logit (see :meth:`choices`).
     """
 
     def __init__(self, max_disparity_px: float = 64.0, channels: tuple[int, int, int] = (16, 24, 32),
                  context_dilations: tuple[int, ...] = (1, 2, 4), select: bool = True,
-                 error_input: bool = False) -> None:
+                 error_input: bool = False, candidates: bool = False) -> None:
         super().__init__()
         check_positive(max_disparity_px, "max_disparity_px")
         if len(channels) != 3 or any(int(c) < 1 for c in channels):
@@ -102,10 +115,12 @@ class RefineNet(nn.Module):
         c1, c2, c3 = (int(c) for c in channels)
         self.init_args = {"max_disparity_px": self.max_disparity_px, "channels": [c1, c2, c3],
                           "context_dilations": [int(d) for d in context_dilations], "select": bool(select),
-                          "error_input": bool(error_input)}
+                          "error_input": bool(error_input), "candidates": bool(candidates)}
         self.select = bool(select)
         self.error_input = bool(error_input)
-        inputs = 5 + self.error_input  # RGB, normalised disparity, valid (, photometric error)
+        self.candidates = bool(candidates)
+        # RGB, normalised disparity, valid (, photometric error) (, two normalised candidates)
+        inputs = 5 + self.error_input + 2 * self.candidates
         self.stem = nn.Sequential(_conv(inputs, c1, stride=2), _conv(c1, c1))
         self.down2 = nn.Sequential(_conv(c1, c2, stride=2), _conv(c2, c2))
         self.down3 = _conv(c2, c3, stride=2)
@@ -117,7 +132,8 @@ class RefineNet(nn.Module):
         # A residual and a keep-logit for each pixel of every 2 x 2 full-resolution block, predicted at 1/2
         # and rearranged (pixel shuffle): a learned upsampling that keeps edges, where bilinear would blur
         # them, and far cheaper than convolutions at full resolution (4x the pixels).
-        self.head = nn.Conv2d(c1, 8, 3, padding=1)
+        per_pixel = 1 + (len(CHOICES) if self.candidates else 1)  # residual + logits
+        self.head = nn.Conv2d(c1, 4 * per_pixel, 3, padding=1)
         # Start as the identity: the untrained network returns its input and training learns corrections.
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
@@ -125,7 +141,64 @@ class RefineNet(nn.Module):
     @property
     def input_names(self) -> tuple[str, ...]:
         """The inputs in call order (names of :mod:`mirrorstereo.match.refine_input` features)."""
-        return ("left", "disparity", "valid") + (("error",) if self.error_input else ())
+        return (("left", "disparity", "valid") + (("error",) if self.error_input else ())
+                + (("candidates",) if self.candidates else ()))
+
+    def _trunk(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor, error: torch.Tensor | None,
+               candidates: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(regressed candidate (B, 1, H, W) px, logits (B, L, H, W)) of the inputs."""
+        if not torch.jit.is_tracing():  # while exporting, the sizes are traced tensors
+            check_shape(left, ("B", 3, "H", "W"), "left")
+            batch, _, height, width = left.shape
+            check_shape(disparity, (batch, 1, height, width), "disparity")
+            check_shape(valid, (batch, 1, height, width), "valid")
+            if self.error_input:
+                if error is None:
+                    raise ShapeError("error: this network takes the photometric error as an input")
+                check_shape(error, (batch, 1, height, width), "error")
+            if self.candidates:
+                if candidates is None:
+                    raise ShapeError("candidates: this network takes the row candidates as an input")
+                check_shape(candidates, (batch, 2, height, width), "candidates")
+            if left.dtype != disparity.dtype or left.dtype != valid.dtype:
+                raise ShapeError(f"left, disparity, valid: expected one float dtype, got {left.dtype}, "
+                                 f"{disparity.dtype}, {valid.dtype}")
+        padder = InputPadder.like(left, STRIDE)
+        scale = 1.0 / self.max_disparity_px
+        planes = ([left, disparity * scale, valid] + ([error] if self.error_input else [])
+                  + ([candidates * scale] if self.candidates else []))
+        x = padder.pad(torch.cat(planes, dim=1))
+        half = self.stem(x)
+        quarter = self.down2(half)
+        eighth = self.context(self.down3(quarter))
+        quarter = self.up2(quarter + _upsample(self.lateral3(eighth)))
+        half = self.up1(half + _upsample(self.lateral2(quarter)))
+        out = padder.unpad(F.pixel_shuffle(self.head(half), 2))
+        residual, logits = out[:, :1], out[:, 1:]
+        return disparity + residual * self.max_disparity_px, logits
+
+    def choices(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor,
+                error: torch.Tensor | None = None, candidates: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The values a ``candidates`` network chooses among, and its logits (what training supervises).
+
+        Returns:
+            values: (B, 4, H, W) float px, per :data:`CHOICES`: the input ``disparity``, the nearer row
+                neighbour, the interpolation (both from ``candidates``), the regressed value.
+            logits: (B, 4, H, W) float; the output takes the value of the largest. At measured pixels only
+                the input and the regressed value can win, at holes only the three exact values.
+        """
+        if not self.candidates:
+            raise ShapeError("choices: this network was built without candidates (use parts)")
+        regressed, logits = self._trunk(left, disparity, valid, error, candidates)
+        # A hole chooses among the exact values only (a regressed value there is a guess from context,
+        # which generalised worse than the neighbours' values: measured on Middlebury holes, 69 % within
+        # 2 px against 74 % for the background fill); a measured pixel keeps its value or takes the
+        # regressed correction (its neighbours' values are its own).
+        measured = valid > 0
+        allowed = torch.cat([torch.ones_like(measured), ~measured, ~measured, measured], dim=1)
+        logits = torch.where(allowed, logits, torch.full_like(logits, MASKED_LOGIT))
+        return torch.cat([disparity, candidates, regressed], dim=1), logits
 
     def parts(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor,
               error: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -142,33 +215,12 @@ class RefineNet(nn.Module):
             candidate: (B, 1, H, W) float px, ``disparity`` plus the predicted residual.
             keep_logit: (B, 1, H, W) float, > 0 where the input disparity should be kept as it is.
         """
-        if not torch.jit.is_tracing():  # while exporting, the sizes are traced tensors
-            check_shape(left, ("B", 3, "H", "W"), "left")
-            batch, _, height, width = left.shape
-            check_shape(disparity, (batch, 1, height, width), "disparity")
-            check_shape(valid, (batch, 1, height, width), "valid")
-            if self.error_input:
-                if error is None:
-                    raise ShapeError("error: this network takes the photometric error as a fourth input")
-                check_shape(error, (batch, 1, height, width), "error")
-            if left.dtype != disparity.dtype or left.dtype != valid.dtype:
-                raise ShapeError(f"left, disparity, valid: expected one float dtype, got {left.dtype}, "
-                                 f"{disparity.dtype}, {valid.dtype}")
-        padder = InputPadder.like(left, STRIDE)
-        scale = 1.0 / self.max_disparity_px
-        planes = [left, disparity * scale, valid] + ([error] if self.error_input else [])
-        x = padder.pad(torch.cat(planes, dim=1))
-        half = self.stem(x)
-        quarter = self.down2(half)
-        eighth = self.context(self.down3(quarter))
-        quarter = self.up2(quarter + _upsample(self.lateral3(eighth)))
-        half = self.up1(half + _upsample(self.lateral2(quarter)))
-        residual, keep_logit = F.pixel_shuffle(self.head(half), 2).split(1, dim=1)
-        candidate = padder.unpad(x[:, 3:4] + residual) * self.max_disparity_px
-        return candidate, padder.unpad(keep_logit)
+        if self.candidates:
+            raise ShapeError("parts: this network chooses among candidates (use choices)")
+        return self._trunk(left, disparity, valid, error, None)
 
     def forward(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor,
-                error: torch.Tensor | None = None) -> torch.Tensor:
+                error: torch.Tensor | None = None, candidates: torch.Tensor | None = None) -> torch.Tensor:
         """Refine ``disparity``.
 
         Args:
@@ -181,6 +233,9 @@ class RefineNet(nn.Module):
             (B, 1, H, W) float px, dense: per pixel the input where ``keep_logit > 0``, else the
             candidate (``select``), or their blend by ``sigmoid(keep_logit)`` (not ``select``).
         """
+        if self.candidates:
+            values, logits = self.choices(left, disparity, valid, error, candidates)
+            return values.gather(1, logits.argmax(dim=1, keepdim=True))
         candidate, keep_logit = self.parts(left, disparity, valid, error)
         if self.select:
             return torch.where(keep_logit > 0, disparity, candidate)

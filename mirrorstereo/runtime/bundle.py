@@ -37,7 +37,7 @@ import numpy as np
 from mirrorstereo.check import ConfigError, InputError
 from mirrorstereo.match import Disparity, MatcherConfig
 from mirrorstereo.match.fill import FILLS
-from mirrorstereo.match.refine_input import FEATURES, OUTPUT_NAME, network_inputs
+from mirrorstereo.match.refine_input import FEATURE_CHANNELS, FEATURES, OUTPUT_NAME, network_inputs
 from mirrorstereo.rig.calibration import RigCalibration, load_calibration
 from mirrorstereo.runtime.remap import RemapRectifier
 
@@ -306,7 +306,7 @@ def _check_model(path: Path, session, size: tuple[int, int] | None) -> None:
         if node.name not in FEATURES:
             raise InputError(f"{path}: input {node.name!r} is not a known feature {list(FEATURES)}")
         shape = list(node.shape)
-        channels = 3 if node.name == "left" else 1
+        channels = FEATURE_CHANNELS.get(node.name, 1)
         if len(shape) != 4 or shape[1] != channels:
             raise InputError(f"{path}: input {node.name!r}: expected shape (B, {channels}, H, W), got "
                              f"{tuple(shape)}")

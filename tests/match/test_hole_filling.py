@@ -50,3 +50,14 @@ def test_wls_fill_errors(scene):
         fill_wls(result, np.zeros((4, 5, 3), np.uint8), smoothness=0.0)
     with pytest.raises(Exception, match="left_bgr"):
         fill_wls(result, np.zeros((5, 4, 3), np.uint8))
+
+
+def test_row_candidates_nearer_neighbour_and_interpolation():
+    from mirrorstereo.match.refine_input import row_candidates
+
+    d = np.array([[0, 3.0, 0, 0, 0, 11.0, 0], [0, 0, 0, 0, 0, 0, 0], [2.0, 0, 0, 0, 0, 0, 0]], np.float32)
+    nearer, interpolated = row_candidates(d, d > 0)
+    assert nearer[0].tolist() == [3, 3, 11, 11, 11, 11, 11]  # a hole takes the larger of its neighbours
+    np.testing.assert_allclose(interpolated[0], [3, 3, 5, 7, 9, 11, 11])  # linear across the hole
+    assert nearer[1].tolist() == [0] * 7 and interpolated[2].tolist() == [2] * 7  # no / one-sided neighbours
+    assert nearer[0, 1] == interpolated[0, 1] == 3  # a measured pixel keeps its own value

@@ -127,3 +127,19 @@ def test_weights_file_round_trip_and_bad_file(tmp_path):
     torch.save({"format": "something else"}, tmp_path / "other.pt")
     with pytest.raises(InputError, match="not a RefineNet weights file"):
         load_weights(tmp_path / "other.pt")
+
+
+def test_candidates_network_exports_its_choice_exactly(tmp_path):
+    torch.manual_seed(4)
+    model = RefineNet(32.0, (8, 16, 16), (1,), error_input=True, candidates=True)
+    for p in model.parameters():
+        p.data.normal_(0, 0.1)
+    model.eval()
+    path = export_onnx(model, tmp_path / "refine_dynamic.onnx", TRACED, dynamic=True)
+    graph = onnx.load(str(path)).graph
+    assert [i.name for i in graph.input] == ["left", "disparity", "valid", "error", "candidates"]
+    ops = {node.op_type for node in graph.node}
+    assert "GridSample" not in ops and "ArgMax" in ops
+    # the output is one of the exact input values or the regressed one; the argmax is the same in both
+    # runtimes unless two logits tie within float rounding, which seeded random weights do not produce
+    assert parity(path, model, (75, 53)) < PARITY_PX

@@ -173,3 +173,59 @@ def test_log_loss_prefers_a_mode_over_the_midpoint():
     assert float(refine_loss(gt.clone(), gt, valid, kind="log_l1")) == 0.0
     with pytest.raises(ValueRangeError, match="kind"):
         refine_loss(gt, gt, valid, kind="l2")
+
+
+def test_choice_loss_puts_probability_on_the_right_values():
+    from mirrorstereo.refine.loss import choice_loss
+
+    values = torch.tensor([0.0, 10.0, 10.5, 3.0]).view(1, 4, 1, 1)
+    gt = torch.tensor([[[[10.2]]]])
+    # two values are right (10 and 10.5): either may win, the wrong ones must lose
+    for winner in (1, 2):
+        logits = torch.zeros(1, 4, 1, 1)
+        logits[0, winner] = 30.0
+        assert float(choice_loss(logits, values, gt)) < 1e-6
+    wrong = torch.zeros(1, 4, 1, 1)
+    wrong[0, 0] = 30.0
+    assert float(choice_loss(wrong, values, gt)) > 20.0
+    # none right: the nearest (3.0 for a truth of 2.0) is the target; no truth: no loss
+    logits = torch.zeros(1, 4, 1, 1, requires_grad=True)
+    loss = choice_loss(logits, values, torch.tensor([[[[2.0]]]]))
+    loss.backward()
+    assert int(logits.grad.argmin()) == 3  # the gradient raises the nearest value's logit
+    assert float(choice_loss(torch.randn(1, 4, 1, 1), values, torch.tensor([[[[float("nan")]]]]))) == 0.0
+
+
+def test_candidates_network_outputs_exactly_one_of_its_values():
+    torch.manual_seed(3)
+    net = RefineNet(32.0, (8, 16, 16), (1,), error_input=True, candidates=True)
+    for p in net.parameters():
+        p.data.normal_(0, 0.3)
+    net.eval()
+    left = torch.rand(2, 3, 29, 41)
+    disparity = torch.full((2, 1, 29, 41), 4.0)
+    valid = (torch.rand(2, 1, 29, 41) > 0.3).float()
+    error = torch.rand(2, 1, 29, 41) * 0.1
+    candidates = torch.stack([torch.full((29, 41), 9.0), torch.full((29, 41), 6.5)])[None].repeat(2, 1, 1, 1)
+    values, logits = net.choices(left, disparity, valid, error, candidates)
+    assert values.shape == logits.shape == (2, 4, 29, 41)
+    out = net(left, disparity, valid, error, candidates)
+    picked = (out - values).abs().min(dim=1, keepdim=True).values
+    assert float(picked.max()) == 0.0  # no blend: every output pixel is one of the four values exactly
+    chosen = logits.argmax(dim=1)
+    assert len(torch.unique(chosen)) > 1  # random weights pick different values in different places
+    with pytest.raises(ShapeError, match="candidates"):
+        net(left, disparity, valid, error)
+
+
+def test_choice_loss_never_targets_a_value_the_pixel_may_not_pick():
+    from mirrorstereo.refine.loss import choice_loss
+    from mirrorstereo.refine.net import MASKED_LOGIT
+
+    values = torch.tensor([0.0, 10.0]).view(1, 2, 1, 1)
+    gt = torch.tensor([[[[10.0]]]])  # only the second value is right, but this pixel may not pick it
+    logits = torch.tensor([5.0, MASKED_LOGIT]).view(1, 2, 1, 1)
+    allowed = logits > MASKED_LOGIT / 2
+    # the nearest allowed value is the target: a finite, near-zero loss instead of ~1e4
+    assert float(choice_loss(logits, values, gt, allowed=allowed)) < 1e-2
+    assert float(choice_loss(logits, values, gt)) > 1e3  # what the mask prevents

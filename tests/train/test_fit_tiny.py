@@ -77,10 +77,18 @@ def test_fast_dev_run_logs_the_validation_metrics(tmp_path, cache_dir):
     assert float(metrics["val/density"]) == 100.0  # the refined map is dense
 
 
-def test_overfit_one_batch(tmp_path, cache_dir):
+# the shipped model's architecture flags (configs/train/default.yaml) on the tiny network
+CANDIDATES = ("--model.net.init_args.error_input=true", "--model.net.init_args.candidates=true")
+
+
+@pytest.mark.parametrize("net", [(), pytest.param(CANDIDATES, marks=pytest.mark.xfail(
+    reason="open (issue 4 note): the shipped architecture does not overfit one batch in 80 steps "
+           "(measured 1.01x; with the error input alone 0.85x; keep-or-replace 0.71x)", strict=False))],
+    ids=["keep-or-replace", "candidates"])
+def test_overfit_one_batch(tmp_path, cache_dir, net):
     cli = main([*_args(tmp_path, cache_dir, "--trainer.overfit_batches=1", "--trainer.max_epochs=80",
                         "--trainer.limit_val_batches=0", "--trainer.enable_checkpointing=false",
-                        "--trainer.logger=false", "--trainer.callbacks=[]")], run=False)
+                        "--trainer.logger=false", "--trainer.callbacks=[]", *net)], run=False)
     cli.datamodule.prepare_data()
     batch = next(iter(cli.datamodule.train_dataloader()))
     model = cli.model

@@ -5,7 +5,7 @@
 matchers:
   - {name: sad, window_size_px: 7}
   - {name: ssd, window_size_px: 7}
-  - {name: sgm, window_size_px: 3}
+  - {name: sgm, window_size_px: 5}  # the SGM the shipped RefineNet was trained on (configs/train/default.yaml)
   - {name: graphcut, window_size_px: 3, max_frames: 1}
 post: [none, scanline, wls, refine_torch, refine_onnx, refine_int8]
 datasets: [pairs, motorcycle]

@@ -168,6 +168,10 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
     # a flat window (saturated or textureless) matches every disparity equally well; SGM's paths still give
     # it one, so it is no measurement
     disparity = Disparity(measured.disparity_px, measured.valid & textured(left, matcher.window_size_px))
+    # the watershed's markers come from measured disparities: it was built and measured (IoU 0.95) on the
+    # matcher's holes-and-all output, and a dense refined map blurs its "unknown" band (on the default scene
+    # it split 3 objects into 7); the refined disparity gives the depth, the cloud and the measurements
+    classical = disparity
     if refine is not None:
         filled = fill_holes(measured, left, fill)
         lap("fill")
@@ -181,7 +185,7 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         lap("refine")
 
     if objects:
-        seg = segment_objects(left, disparity, segmentation, data_mask=data, background_bgr=background_left)
+        seg = segment_objects(left, classical, segmentation, data_mask=data, background_bgr=background_left)
         labels, background = seg.labels, seg.background
         lap("segment")
     else:

@@ -1082,8 +1082,9 @@ def format_markdown(rows: Sequence[Mapping[str, Any]], depth_rows: Sequence[Mapp
         subset = [r for r in rows if r["dataset"] == name]
         columns = [c for c in _MD_COLUMNS if any(
             math.isfinite(r[k]) for r in subset for k in ((c[1],) if isinstance(c[1], str) else c[1]))]
-        frames = sorted({int(r["frames"]) for r in subset})
-        lines += [f"## {name} ({'/'.join(map(str, frames))} frames)", ""]
+        most = max(int(r["frames"]) for r in subset)
+        fewer = sorted({f"{r['matcher']} {int(r['frames'])}" for r in subset if int(r["frames"]) < most})
+        lines += [f"## {name} ({most} frames" + (f"; fewer for {', '.join(fewer)}" if fewer else "") + ")", ""]
         if name == "rig":
             lines += [RIG_NOTE, ""]
         lines += ["| matcher | post | " + " | ".join(c[0] for c in columns) + " |",

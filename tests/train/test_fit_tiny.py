@@ -81,16 +81,16 @@ def test_fast_dev_run_logs_the_validation_metrics(tmp_path, cache_dir):
 CANDIDATES = ("--model.net.init_args.error_input=true", "--model.net.init_args.candidates=true")
 
 
-@pytest.mark.parametrize("net", [(), pytest.param(CANDIDATES, marks=pytest.mark.xfail(
-    reason="open (issue 4 note): the shipped architecture does not overfit one batch in 80 steps "
-           "(measured 1.01x; with the error input alone 0.85x; keep-or-replace 0.71x)", strict=False))],
-    ids=["keep-or-replace", "candidates"])
+@pytest.mark.parametrize("net", [(), CANDIDATES], ids=["keep-or-replace", "candidates"])
 def test_overfit_one_batch(tmp_path, cache_dir, net):
     cli = main([*_args(tmp_path, cache_dir, "--trainer.overfit_batches=1", "--trainer.max_epochs=80",
                         "--trainer.limit_val_batches=0", "--trainer.enable_checkpointing=false",
                         "--trainer.logger=false", "--trainer.callbacks=[]", *net)], run=False)
     cli.datamodule.prepare_data()
-    batch = next(iter(cli.datamodule.train_dataloader()))
+    # the batch the trainer overfits: overfit_batches swaps in a sequential sampler, so it is the first one in
+    # order (the shuffled loader's first batch is another one, and measured generalisation, not fitting)
+    data = cli.datamodule
+    batch = next(iter(data._loader(data.train_set, False, data.batch_size)))
     model = cli.model
 
     def loss() -> float:
@@ -100,7 +100,8 @@ def test_overfit_one_batch(tmp_path, cache_dir, net):
     before = loss()
     cli.trainer.fit(model, cli.datamodule)
     after = loss()
-    # 80 steps on one batch: measured 0.71x; 0.8x fails if the gradient does not reach the weights.
+    # 80 steps on the trained batch: measured 0.56x (keep-or-replace) and 0.58x (candidates); 0.8x fails if the
+    # gradient does not reach the weights.
     assert after < 0.8 * before, (before, after)
 
 

@@ -132,6 +132,15 @@ class MatcherEntry:
                              self.subpixel, self.sgm, self.graphcut)
 
 
+HELD_OUT_SEED = 2_000_000  # training pairs use seeds from 0, validation from 1 000 000
+
+
+def _check_held_out(name: str, first_seed: int) -> None:
+    if first_seed < HELD_OUT_SEED:
+        raise ValueError(f"{name}.first_seed: expected >= {HELD_OUT_SEED}, clear of the training (0...) and "
+                         f"validation (1000000...) seeds, got {first_seed}")
+
+
 @dataclass(frozen=True)
 class PairsData:
     """Held-out fast pairs (:func:`mirrorstereo.sim.pairs.make_pair`).
@@ -152,9 +161,7 @@ class PairsData:
     def __post_init__(self) -> None:
         if self.count < 1 or min(self.size) < 8 or self.max_disparity_px < 1:
             raise ValueError("pairs: expected count >= 1, size >= 8 x 8 px and max_disparity_px >= 1")
-        if self.first_seed < 2_000_000:
-            raise ValueError(f"pairs.first_seed: expected >= 2000000, clear of the training (0...) and validation "
-                             f"(1000000...) seeds, got {self.first_seed}")
+        _check_held_out("pairs", self.first_seed)
 
 
 @dataclass(frozen=True)
@@ -183,9 +190,7 @@ class RigData:
     def __post_init__(self) -> None:
         if self.count < 1 or not 1 <= self.supersample <= 8 or self.near_mm <= 0:
             raise ValueError("rig: expected count >= 1, supersample 1..8, near_mm > 0")
-        if self.first_seed < 2_000_000:
-            raise ValueError(f"rig.first_seed: expected >= 2000000, clear of the training (0...) and validation "
-                             f"(1000000...) seeds, got {self.first_seed}")
+        _check_held_out("rig", self.first_seed)
 
 
 @dataclass(frozen=True)

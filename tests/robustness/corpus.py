@@ -369,7 +369,6 @@ def _put(name: str, data: bytes | Callable[[Path], bytes]) -> Callable[[Path], N
 def _onnx_model(left_channels: int, size: tuple[int, int] | None) -> bytes:
     """A refine-shaped ONNX graph (``refined = disparity``) with ``left`` of ``left_channels`` and fixed
     (w, h) ``size`` (None: symbolic)."""
-    import onnx
     from onnx import TensorProto, helper
 
     h, w = ("height", "width") if size is None else (size[1], size[0])

@@ -35,7 +35,6 @@ def test_interrupted_write_keeps_the_old_files(tmp_path, monkeypatch):
     from mirrorstereo.match import MatcherConfig
     from mirrorstereo.recon import reconstruct_frame
     from mirrorstereo.recon import report
-    from mirrorstereo.rig.calibration import load_calibration
     from tests.rectify.example_rig import make_calibration
 
     calib = make_calibration((80, 60), (80, 60))
@@ -76,6 +75,20 @@ def _wait_for(process: subprocess.Popen, text: str, timeout_s: float = 180.0) ->
             return
         assert time.monotonic() < deadline, f"no {text!r} before the deadline"
     raise AssertionError(f"process ended before printing {text!r}: {process.stderr.read()[-2000:]}")
+
+
+def _interrupt_once_written(process: subprocess.Popen, folder: Path, pattern: str, count: int,
+                            timeout_s: float = 120.0) -> tuple[str, str]:
+    """SIGINT ``process`` as soon as ``folder`` holds ``count`` files matching ``pattern``; (stdout, stderr)."""
+    try:
+        deadline = time.monotonic() + timeout_s
+        while len(list(folder.glob(pattern))) < count:
+            assert process.poll() is None and time.monotonic() < deadline, process.stderr.read()[-2000:]
+            time.sleep(0.02)
+        process.send_signal(signal.SIGINT)
+        return process.communicate(timeout=60)
+    finally:
+        process.kill()
 
 
 def test_sigint_in_the_middle_of_reconstruct(tmp_path):
@@ -122,16 +135,8 @@ def test_sigint_while_caching_pairs(tmp_path):
     """)
     process = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
-    try:
-        cache = Path(process.stdout.readline().strip())
-        deadline = time.monotonic() + 120
-        while len(list(cache.glob("shard*.npz"))) < 3:
-            assert process.poll() is None and time.monotonic() < deadline, process.stderr.read()[-2000:]
-            time.sleep(0.05)
-        process.send_signal(signal.SIGINT)
-        out, err = process.communicate(timeout=60)
-    finally:
-        process.kill()
+    cache = Path(process.stdout.readline().strip())
+    out, err = _interrupt_once_written(process, cache, "shard*.npz", 3)
     if "finished" in out:
         pytest.skip("caching finished before the interrupt arrived")
     assert "KeyboardInterrupt" in err and not _hidden(cache)
@@ -177,15 +182,7 @@ def test_sigint_in_the_middle_of_an_ablation(tmp_path):
     process = subprocess.Popen([sys.executable, "-m", "mirrorstereo.cli", "ablate", "--config", str(config_path),
                                 "--out", str(out), "--no-progress"], cwd=ROOT, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120
-        while len(list((out / "cells").glob("*.json"))) < 3:
-            assert process.poll() is None and time.monotonic() < deadline, process.stderr.read()[-2000:]
-            time.sleep(0.02)
-        process.send_signal(signal.SIGINT)
-        _, err = process.communicate(timeout=60)
-    finally:
-        process.kill()
+    _, err = _interrupt_once_written(process, out / "cells", "*.json", 3)
     if process.returncode == 0:
         pytest.skip("the ablation finished before the interrupt arrived")
     assert process.returncode == 130 and err.strip().splitlines()[-1].endswith("interrupted"), err

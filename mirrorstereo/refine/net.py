@@ -57,7 +57,12 @@ from mirrorstereo.refine.padding import InputPadder
 
 STRIDE = 8  # three stride-2 stages
 CHOICES = ("input", "nearer", "interpolated", "regressed")  # the values a ``candidates`` network picks from
-MASKED_LOGIT = -1e4  # the logit of a value a pixel may not pick (finite: exports and softmax stay NaN-free)
+MASKED_LOGIT = -1e4  # added to the logit of a value a pixel may not pick (finite: exports and softmax stay NaN-free)
+LOGIT_BOUND = 1e3  # |logit| before the mask is added (trained logits stay within tens)
+# per CHOICES: a hole may not pick the regressed value (penalty 1 at valid = 0); a measured pixel may not pick
+# its neighbours' values (1 - 1 = 0 for the regressed value, 0 + 1 for nearer and interpolated at valid = 1)
+_HOLE_PENALTY = torch.tensor([0.0, 0.0, 0.0, 1.0]).view(1, 4, 1, 1)
+_MEASURED_PENALTY = torch.tensor([0.0, 1.0, 1.0, -1.0]).view(1, 4, 1, 1)
 
 
 def _conv(in_channels: int, out_channels: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
@@ -100,28 +105,37 @@ class RefineNet(nn.Module):
             neighbours' candidates (:func:`mirrorstereo.match.refine_input.row_candidates`) and, per
             pixel, logits over :data:`CHOICES` (the input, the nearer neighbour, the interpolation, the
             regressed value); the output is the value with the largest logit (see :meth:`choices`).
+        stem_convs: convolutions at 1/2 resolution in the stem, 1 or 2.
+        head_kernel: kernel of the output head at 1/2 resolution, 1 or 3 (1: 9x fewer multiply-adds in the
+            most expensive single layer; the decoder's 3 x 3 before it gives the spatial context).
     """
 
     def __init__(self, max_disparity_px: float = 64.0, channels: tuple[int, int, int] = (16, 24, 32),
                  context_dilations: tuple[int, ...] = (1, 2, 4), select: bool = True,
-                 error_input: bool = False, candidates: bool = False) -> None:
+                 error_input: bool = False, candidates: bool = False, stem_convs: int = 2,
+                 head_kernel: int = 3) -> None:
         super().__init__()
         check_positive(max_disparity_px, "max_disparity_px")
         if len(channels) != 3 or any(int(c) < 1 for c in channels):
             raise ValueRangeError(f"channels: expected 3 positive channel counts, got {channels!r}")
         if any(int(d) < 1 for d in context_dilations):
             raise ValueRangeError(f"context_dilations: expected dilations >= 1, got {context_dilations!r}")
+        if stem_convs not in (1, 2):
+            raise ValueRangeError(f"stem_convs: expected 1 or 2, got {stem_convs!r}")
+        if head_kernel not in (1, 3):
+            raise ValueRangeError(f"head_kernel: expected 1 or 3, got {head_kernel!r}")
         self.max_disparity_px = float(max_disparity_px)
         c1, c2, c3 = (int(c) for c in channels)
         self.init_args = {"max_disparity_px": self.max_disparity_px, "channels": [c1, c2, c3],
                           "context_dilations": [int(d) for d in context_dilations], "select": bool(select),
-                          "error_input": bool(error_input), "candidates": bool(candidates)}
+                          "error_input": bool(error_input), "candidates": bool(candidates),
+                          "stem_convs": int(stem_convs), "head_kernel": int(head_kernel)}
         self.select = bool(select)
         self.error_input = bool(error_input)
         self.candidates = bool(candidates)
         # RGB, normalised disparity, valid (, photometric error) (, two normalised candidates)
         inputs = 5 + self.error_input + 2 * self.candidates
-        self.stem = nn.Sequential(_conv(inputs, c1, stride=2), _conv(c1, c1))
+        self.stem = nn.Sequential(_conv(inputs, c1, stride=2), *([_conv(c1, c1)] if stem_convs == 2 else []))
         self.down2 = nn.Sequential(_conv(c1, c2, stride=2), _conv(c2, c2))
         self.down3 = _conv(c2, c3, stride=2)
         self.context = nn.Sequential(*(_ResidualBlock(c3, int(d)) for d in context_dilations))
@@ -133,7 +147,7 @@ class RefineNet(nn.Module):
         # and rearranged (pixel shuffle): a learned upsampling that keeps edges, where bilinear would blur
         # them, and far cheaper than convolutions at full resolution (4x the pixels).
         per_pixel = 1 + (len(CHOICES) if self.candidates else 1)  # residual + logits
-        self.head = nn.Conv2d(c1, 4 * per_pixel, 3, padding=1)
+        self.head = nn.Conv2d(c1, 4 * per_pixel, head_kernel, padding=head_kernel // 2)
         # Start as the identity: the untrained network returns its input and training learns corrections.
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
@@ -195,9 +209,12 @@ class RefineNet(nn.Module):
         # which generalised worse than the neighbours' values: measured on Middlebury holes, 69 % within
         # 2 px against 74 % for the background fill); a measured pixel keeps its value or takes the
         # regressed correction (its neighbours' values are its own).
-        measured = valid > 0
-        allowed = torch.cat([torch.ones_like(measured), ~measured, ~measured, measured], dim=1)
-        logits = torch.where(allowed, logits, torch.full_like(logits, MASKED_LOGIT))
+        # The mask is added, not selected (torch.where): valid is 0 or 1, so the penalty per CHOICES is
+        # [0, 0, 0, 1] at a hole and [0, 1, 1, 0] at a measured pixel, times MASKED_LOGIT; the logits are
+        # bounded first, so a masked value never wins whatever the weights. In onnxruntime a clip and a
+        # broadcast multiply-add are cheaper than a (B, 4, H, W) Where.
+        penalty = valid * _MEASURED_PENALTY.to(valid) + _HOLE_PENALTY.to(valid)
+        logits = logits.clamp(-LOGIT_BOUND, LOGIT_BOUND) + MASKED_LOGIT * penalty
         return torch.cat([disparity, candidates, regressed], dim=1), logits
 
     def parts(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor,

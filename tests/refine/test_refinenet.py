@@ -7,6 +7,7 @@ import torch
 
 from mirrorstereo.check import ShapeError, ValueRangeError
 from mirrorstereo.refine import InputPadder, RefineNet, keep_loss, refine_loss
+from mirrorstereo.refine.net import MASKED_LOGIT
 
 
 def _inputs(batch: int, height: int, width: int, max_disparity_px: float = 32.0, seed: int = 0):
@@ -218,9 +219,43 @@ def test_candidates_network_outputs_exactly_one_of_its_values():
         net(left, disparity, valid, error)
 
 
+@pytest.mark.parametrize("stem_convs, head_kernel", [(2, 3), (1, 1)])
+def test_holes_pick_exact_values_and_measured_pixels_their_own_or_the_regressed(stem_convs, head_kernel):
+    from mirrorstereo.refine.net import CHOICES
+
+    torch.manual_seed(4)
+    net = RefineNet(32.0, (8, 16, 16), (1,), error_input=True, candidates=True, stem_convs=stem_convs,
+                    head_kernel=head_kernel)
+    for p in net.parameters():
+        p.data.normal_(0, 0.5)  # large random logits: every value is somewhere the favourite
+    net.eval()
+    left, error = torch.rand(1, 3, 40, 48), torch.rand(1, 1, 40, 48)
+    disparity = torch.full((1, 1, 40, 48), 4.0)
+    valid = (torch.rand(1, 1, 40, 48) > 0.5).float()
+    candidates = torch.stack([torch.full((40, 48), 9.0), torch.full((40, 48), 6.5)])[None]
+    _, logits = net.choices(left, disparity, valid, error, candidates)
+    chosen = logits.argmax(dim=1, keepdim=True)
+    hole_choices = set(torch.unique(chosen[valid == 0]).tolist())
+    measured_choices = set(torch.unique(chosen[valid == 1]).tolist())
+    index = {name: i for i, name in enumerate(CHOICES)}
+    assert hole_choices <= {index["input"], index["nearer"], index["interpolated"]} and len(hole_choices) > 1
+    assert measured_choices <= {index["input"], index["regressed"]} and len(measured_choices) == 2
+    # every value a pixel may not pick is pushed below any allowed one
+    assert float(logits.max(dim=1).values.min()) > MASKED_LOGIT / 2
+
+
+def test_architecture_options_are_checked_and_recorded():
+    net = RefineNet(32.0, stem_convs=1, head_kernel=1)
+    assert net.init_args["stem_convs"] == 1 and net.init_args["head_kernel"] == 1
+    assert len(net.stem) == 1 and net.head.kernel_size == (1, 1)
+    with pytest.raises(ValueRangeError, match="stem_convs"):
+        RefineNet(32.0, stem_convs=3)
+    with pytest.raises(ValueRangeError, match="head_kernel"):
+        RefineNet(32.0, head_kernel=5)
+
+
 def test_choice_loss_never_targets_a_value_the_pixel_may_not_pick():
     from mirrorstereo.refine.loss import choice_loss
-    from mirrorstereo.refine.net import MASKED_LOGIT
 
     values = torch.tensor([0.0, 10.0]).view(1, 2, 1, 1)
     gt = torch.tensor([[[[10.0]]]])  # only the second value is right, but this pixel may not pick it

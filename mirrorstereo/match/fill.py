@@ -26,6 +26,35 @@ from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.semiglobal import from_fixed_point, to_fixed_point
 
 
+def row_neighbours(valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Column of each pixel's nearest valid pixel on its row, to the left and to the right (itself if valid).
+
+    Args:
+        valid: (H, W) bool.
+
+    Returns:
+        (left, right): (H, W) int32 columns; -1 / W where the row has no valid pixel on that side.
+
+    Example:
+        >>> [c.tolist() for c in row_neighbours(np.array([[False, True, False, False, True, False]]))]
+        [[[-1, 1, 1, 1, 4, 4]], [[1, 1, 4, 4, 4, 6]]]
+    """
+    check_shape(valid, ("H", "W"), "valid")
+    width = valid.shape[1]
+    columns = np.arange(width, dtype=np.int32)
+    # running max / min of "own column if valid"
+    left = np.maximum.accumulate(np.where(valid, columns, np.int32(-1)), axis=1)
+    right = np.minimum.accumulate(np.where(valid, columns, np.int32(width))[:, ::-1], axis=1)[:, ::-1]
+    return left, right
+
+
+def row_values(values: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """``values[row, columns[row, x]]`` for (H, W) arrays, columns clipped into the row (a flat gather)."""
+    height, width = values.shape
+    offset = (np.arange(height, dtype=np.int32) * np.int32(width))[:, None]
+    return np.ascontiguousarray(values).ravel()[offset + np.clip(columns, 0, width - 1)]
+
+
 def fill_scanline_background(disparity: Disparity) -> Disparity:
     """Fill each invalid pixel with the smaller of its nearest valid left and right neighbours on its row.
 
@@ -41,15 +70,10 @@ def fill_scanline_background(disparity: Disparity) -> Disparity:
     """
     values = disparity.disparity_px
     valid = disparity.valid
-    height, width = values.shape
-    columns = np.broadcast_to(np.arange(width), (height, width))
-    rows = np.arange(height)[:, None]
-    # Running max / min of "own column if valid" give each pixel the column of its nearest valid
-    # neighbour to the left / right (-1 / width when there is none).
-    left_column = np.maximum.accumulate(np.where(valid, columns, -1), axis=1)
-    right_column = np.minimum.accumulate(np.where(valid, columns, width)[:, ::-1], axis=1)[:, ::-1]
-    from_left = np.where(left_column >= 0, values[rows, np.clip(left_column, 0, width - 1)], np.inf)
-    from_right = np.where(right_column < width, values[rows, np.clip(right_column, 0, width - 1)], np.inf)
+    width = values.shape[1]
+    left_column, right_column = row_neighbours(valid)
+    from_left = np.where(left_column >= 0, row_values(values, left_column), np.inf)
+    from_right = np.where(right_column < width, row_values(values, right_column), np.inf)
     background = np.minimum(from_left, from_right)
     fillable = ~valid & np.isfinite(background)
     filled = np.where(fillable, background, values).astype(np.float32)

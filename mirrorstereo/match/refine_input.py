@@ -39,6 +39,7 @@ import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
 from mirrorstereo.match.disparity import Disparity
+from mirrorstereo.match.fill import row_neighbours, row_values
 
 FEATURES = ("left", "disparity", "valid", "error", "candidates")
 FEATURE_CHANNELS = {"left": 3, "disparity": 1, "valid": 1, "error": 1, "candidates": 2}  # C of each (1, C, H, W)
@@ -76,21 +77,18 @@ def row_candidates(disparity_px: np.ndarray, valid: np.ndarray) -> np.ndarray:
         [[4.0, 10.0, 10.0, 10.0, 10.0], [4.0, 6.0, 8.0, 10.0, 10.0]]
     """
     height, width = disparity_px.shape
-    columns = np.broadcast_to(np.arange(width), (height, width))
-    rows = np.arange(height)[:, None]
-    left_col = np.maximum.accumulate(np.where(valid, columns, -1), axis=1)
-    right_col = np.minimum.accumulate(np.where(valid, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    left_col, right_col = row_neighbours(valid)
     has_left, has_right = left_col >= 0, right_col < width
-    from_left = disparity_px[rows, np.clip(left_col, 0, width - 1)]
-    from_right = disparity_px[rows, np.clip(right_col, 0, width - 1)]
+    from_left, from_right = row_values(disparity_px, left_col), row_values(disparity_px, right_col)
     # one-sided holes take the side they have; a row without any measurement gets 0
-    from_left = np.where(has_left, from_left, np.where(has_right, from_right, 0.0))
+    from_left = np.where(has_left, from_left, np.where(has_right, from_right, np.float32(0.0)))
     from_right = np.where(has_right, from_right, from_left)
-    nearer = np.maximum(from_left, from_right)
+    out = np.empty((2, height, width), np.float32)
+    np.maximum(from_left, from_right, out=out[0])  # the nearer neighbour
     span = np.maximum(right_col - left_col, 1)
-    t = np.where(has_left & has_right, (columns - left_col) / span, 0.0)
-    interpolated = from_left + t * (from_right - from_left)
-    return np.stack([nearer, interpolated]).astype(np.float32)
+    t = np.where(has_left & has_right, (np.arange(width, dtype=np.int32) - left_col) / span, 0.0)
+    out[1] = from_left + t * (from_right - from_left)  # float64 arithmetic, rounded once
+    return out
 
 
 def network_inputs(left_bgr: np.ndarray, right_bgr: np.ndarray, filled: Disparity, measured_valid: np.ndarray,
@@ -123,7 +121,8 @@ def network_inputs(left_bgr: np.ndarray, right_bgr: np.ndarray, filled: Disparit
     check_shape(disparity, size, "disparity_px")
     out: dict[str, np.ndarray] = {}
     if "left" in names:
-        out["left"] = (left_bgr[:, :, ::-1].transpose(2, 0, 1)[None] * np.float32(1.0 / 255.0)).astype(np.float32)
+        out["left"] = np.multiply(left_bgr[:, :, ::-1].transpose(2, 0, 1)[None], np.float32(1.0 / 255.0),
+                                  dtype=np.float32)
     if "disparity" in names:
         out["disparity"] = disparity[None, None]
     if "valid" in names:

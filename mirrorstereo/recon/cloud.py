@@ -48,14 +48,18 @@ DEPTH_MODELS = ("pinhole", "mirror")
 
 
 def max_disparity_px(calib: RigCalibration, near_mm: float, multiple: int = 16) -> int:
-    """Largest matched disparity a point ``near_mm`` from the left camera shows, rounded up to ``multiple``.
+    """Largest matched disparity a point ``near_mm`` from the left camera shows, rounded up to one below a
+    multiple of ``multiple``.
 
-    f B / near - offset (px), rounded up so that SGBM's numDisparities (a multiple of 16) wastes nothing.
+    f B / near - offset (px), rounded up so that the search range 0..max, both ends included, holds a
+    multiple of ``multiple`` disparities: SGBM's numDisparities (a multiple of 16) then wastes nothing.
+    (Rounding the maximum itself up to 16 k searched 16 k + 1 values, which SGBM rounds to 16 (k + 1): a
+    sixth to a third more work for nothing at the shipped ranges.)
 
     Example:
         >>> from types import SimpleNamespace
         >>> max_disparity_px(SimpleNamespace(focal_px=534.4, baseline_mm=82.0, disparity_offset_px=29.0), 400.0)
-        96
+        95
     """
     check_positive(near_mm, "near_mm")
     true_px = float(disparity_pinhole(np.array(near_mm), calib.focal_px, calib.baseline_mm))
@@ -64,7 +68,7 @@ def max_disparity_px(calib: RigCalibration, near_mm: float, multiple: int = 16) 
         # beyond f B / offset even the nearest point has a matched disparity <= 0
         raise ValueRangeError(f"near_mm: expected a depth below f B / offset = "
                               f"{calib.focal_px * calib.baseline_mm / calib.disparity_offset_px:.0f} mm, got {near_mm}")
-    return int(multiple * math.ceil(needed / multiple))
+    return int(multiple * math.ceil((needed + 1) / multiple)) - 1
 
 
 def sensor_pitch_mm(calib: RigCalibration, rig: RigSpec) -> float:
@@ -182,14 +186,17 @@ def point_cloud(points_mm: np.ndarray, left_bgr: np.ndarray, labels: np.ndarray 
     """
     check_shape(points_mm, ("H", "W", 3), "points_mm")
     check_shape(left_bgr, points_mm.shape, "left_bgr")
-    keep = np.all(np.isfinite(points_mm), axis=-1)
+    keep = np.isfinite(points_mm).all(axis=-1)
     if mask is not None:
         check_shape(mask, points_mm.shape[:2], "mask")
         keep &= mask
-    rows, cols = np.nonzero(keep)
-    label = None
     if labels is not None:
         check_shape(labels, points_mm.shape[:2], "labels")
-        label = labels[rows, cols].astype(np.int32)
-    return PointCloud(points_mm[rows, cols].astype(np.float32), left_bgr[rows, cols].astype(np.uint8),
-                      np.stack([cols, rows], axis=1).astype(np.int32), label)
+    # boolean indexing walks the map once per array, in the same row-major order as np.nonzero
+    height, width = keep.shape
+    index = np.flatnonzero(keep)
+    pixel = np.empty((len(index), 2), np.int32)
+    np.divmod(index, width, out=(pixel[:, 1], pixel[:, 0]), casting="unsafe")
+    label = None if labels is None else labels[keep].astype(np.int32, copy=False)
+    return PointCloud(points_mm[keep].astype(np.float32, copy=False), left_bgr[keep].astype(np.uint8, copy=False),
+                      pixel, label)

@@ -76,8 +76,11 @@ def test_mirror_model_uses_the_virtual_sensor_pitch():
 
 def test_max_disparity_from_the_calibration():
     calib = _calibration()
-    # f B / 500 - 6 = 42 px -> 48
-    assert max_disparity_px(calib, 500.0) == 48
+    # f B / 500 - 6 = 42 px -> 47: the range 0..47 holds 48 disparities, SGBM's multiple of 16
+    assert max_disparity_px(calib, 500.0) == 47
+    assert max_disparity_px(calib, 480.0) == 47  # 44 px
+    assert max_disparity_px(calib, 400.0 * 60 / 53) == 47  # 47 px exactly: still inside 0..47
+    assert max_disparity_px(calib, 400.0 * 60 / 54) == 63  # 48 px: the next 16
     assert max_disparity_px(calib, 500.0, multiple=1) == 42
 
 

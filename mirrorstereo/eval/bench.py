@@ -108,6 +108,7 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
 
     from mirrorstereo.config import resolve_config
     from mirrorstereo.match import fill_holes, match
+    from mirrorstereo.match.refine_input import OUTPUT_NAME, network_inputs
     from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
     from mirrorstereo.runtime.pipeline import EdgePipeline
 
@@ -172,11 +173,17 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
         for kind in kinds:
             refiner = bundle.refiner(kind)
             rows[f"refine onnx {kind} {pw}x{ph}"] = time_call(lambda: refiner(pl, pr, pm, pf), repeats)
+            # the same split into its two parts: the numpy inputs, then the onnxruntime run alone
+            feed = network_inputs(pl, pr, pf, pm.valid, names=refiner.input_names)
+            if kind != "int8":
+                rows[f"  inputs {pw}x{ph}"] = time_call(
+                    lambda: network_inputs(pl, pr, pf, pm.valid, names=refiner.input_names), repeats)
+            rows[f"  onnxruntime run {kind} {pw}x{ph}"] = time_call(
+                lambda: refiner.session.run([OUTPUT_NAME], feed), repeats)
 
     # -- the torch side
     import torch
 
-    from mirrorstereo.match.refine_input import network_inputs
     from mirrorstereo.rectify import Rectifier
     from mirrorstereo.rectify.maps import export_onnx as export_rectifier_onnx
     from mirrorstereo.refine.export import load_weights
@@ -203,16 +210,24 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
             with torch.no_grad():
                 rows[f"refine torch {pw}x{ph}"] = time_call(lambda: net(*tensors), repeats)
 
+    # issue 4's two speed targets: the network in onnxruntime at 320 x 240 (2 threads), the fast edge path
+    model_row = f"  onnxruntime run dynamic {size[0]}x{size[1]}"
+    if model_row not in rows:  # the bundle's rectified size is the target's: its static model
+        model_row = f"  onnxruntime run static {size[0]}x{size[1]}"
+    targets = {model_row: 8.0, fast_label: 20.0}
     figures = {
         "bundle": str(bundle.root), "threads": threads, "repeats": repeats, "frame_size": [fw, fh],
         "rectified_size": [w, h], "size": list(size), "cpu": platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
         "peak_rss_mb_edge": round(edge_rss, 1), "edge_torch_free": edge_torch_free,
         "peak_rss_mb_all": round(_peak_rss_mb(), 1),
-        "targets_ms": {"refine onnx 320x240": 8.0, fast_label: 20.0},
+        "targets_ms": targets,
         "rows": rows,
     }
     print_table(list(rows.items()))
+    for label, limit in targets.items():
+        median = 1e3 * rows[label]["median_s"]
+        log(f"target {label}: median {median:.1f} ms, limit {limit:.0f} ms: {'met' if median <= limit else 'NOT met'}")
     log(f"peak resident set: {edge_rss:.0f} MB after the edge pipeline (torch imported: {not edge_torch_free}), "
         f"{figures['peak_rss_mb_all']:.0f} MB with torch; 1-min load average now {os.getloadavg()[0]:.2f}")
     if json_path is not None:

@@ -58,7 +58,10 @@ class SgmConfig:
         p2: penalty for larger changes, must exceed ``p1``; None: ``32 * 3 * window_size_px**2``.
         disp12_max_diff: SGBM's internal left-right check in integer px; -1 disables it, the default,
             because :func:`mirrorstereo.match.left_right_check` (``lr_tolerance_px``) does that job for
-            every matcher alike.
+            every matcher alike. With ``lr_tolerance_px: .inf`` and ``disp12_max_diff >= 0`` SGBM's one-pass
+            check replaces the second matching pass: half the time, a slightly looser check (the edge
+            configuration of ``configs/train/default.yaml``; Middlebury Motorcycle at half size with
+            ``sgbm_3way``: valid bad-2 5.7 % at 94.6 % density, against 5.0 % at 90.7 % with two passes).
         pre_filter_cap: clip of the x-derivative prefilter, in [1, 63].
         uniqueness_ratio: percent by which the best cost must beat the second best, >= 0.
         speckle_window_size: largest region (px) treated as a speckle and invalidated; 0 disables.

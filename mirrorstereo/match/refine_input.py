@@ -40,6 +40,7 @@ import numpy as np
 from mirrorstereo.check import InputError, check_shape
 from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.fill import row_neighbours, row_values
+from mirrorstereo.match.texture import channel_mean
 
 FEATURES = ("left", "disparity", "valid", "error", "candidates")
 FEATURE_CHANNELS = {"left": 3, "disparity": 1, "valid": 1, "error": 1, "candidates": 2}  # C of each (1, C, H, W)
@@ -59,7 +60,7 @@ def warp_error(left_bgr: np.ndarray, right_bgr: np.ndarray, disparity_px: np.nda
     map_y = np.broadcast_to(np.arange(height, dtype=np.float32)[:, None], (height, width))
     warped = cv2.remap(right_bgr, map_x, np.ascontiguousarray(map_y), cv2.INTER_LINEAR,
                        borderMode=cv2.BORDER_REPLICATE)
-    diff = cv2.absdiff(left_bgr, warped).astype(np.float32).mean(axis=2) * (1.0 / 255.0)
+    diff = channel_mean(cv2.absdiff(left_bgr, warped)) * (1.0 / 255.0)
     return cv2.blur(diff, (ERROR_WINDOW_PX, ERROR_WINDOW_PX))
 
 

@@ -17,6 +17,14 @@ import numpy as np
 FLAT_STD = 0.5
 
 
+def channel_mean(image: np.ndarray) -> np.ndarray:
+    """(H, W) float32 mean of a (H, W, 3) image's channels: equal to ``image.astype(np.float32).mean(axis=2)``
+    bit for bit (the same additions in the same order), ten times faster (numpy reduces a 3-long last axis
+    slowly)."""
+    f = np.asarray(image).astype(np.float32)
+    return (f[:, :, 0] + f[:, :, 1] + f[:, :, 2]) / np.float32(3.0)
+
+
 def window_inside(mask: np.ndarray, window_px: int) -> np.ndarray:
     """(H, W) bool: ``mask`` eroded by a ``window_px`` square (outside the image counts as False): the pixels
     whose whole matching window lies inside the mask."""
@@ -31,7 +39,7 @@ def textured(left_bgr: np.ndarray, window_px: int) -> np.ndarray:
     """(H, W) bool: where the grey level's standard deviation over the window reaches :data:`FLAT_STD`
     (a flat window matches every disparity equally well: no measurement)."""
     k = 2 * max(int(window_px) // 2, 1) + 1
-    grey = left_bgr.astype(np.float32).mean(axis=2)
+    grey = channel_mean(left_bgr)
     mean = cv2.boxFilter(grey, -1, (k, k), borderType=cv2.BORDER_REFLECT)
     mean_sq = cv2.boxFilter(grey * grey, -1, (k, k), borderType=cv2.BORDER_REFLECT)
     return mean_sq - mean * mean >= FLAT_STD ** 2

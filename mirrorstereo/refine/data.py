@@ -39,7 +39,9 @@ from mirrorstereo.sim.pairs import Pair, make_pair
 Fill = Literal["scanline", "wls", "none"]
 
 # Bump when make_pair or make_item change what a seed produces: cached shards of older data are ignored.
-DATA_VERSION = 4  # 3: items keep the right view (photometric-error input); 4: rig pairs can be mixed in
+# 3: items keep the right view (photometric-error input); 4: rig pairs can be mixed in; 5: the one-pass SGM
+# checks that matches land on the right view's data
+DATA_VERSION = 5
 
 
 class RefineSample(NamedTuple):

@@ -108,6 +108,38 @@ def test_sgm_estimates_the_border_band_sgbm_leaves_empty(scene):
     assert np.mean(np.abs(result.disparity_px[band] - scene.d_back)[result.valid[band]] <= 0.5) >= 0.95
 
 
+def _one_pass(**kwargs):
+    from mirrorstereo.match import SgmConfig
+
+    return _config("sgm", lr_tolerance_px=float("inf"), sgm=SgmConfig(mode="sgbm_3way", disp12_max_diff=1), **kwargs)
+
+
+def test_one_pass_sgm_drops_matches_onto_the_right_views_missing_data(scene):
+    # Rectification writes 0 where a view has no data; SGBM's one-pass check cannot see it (the second pass
+    # did: the right view's own disparity is missing there). Blank the right view from column 70 on.
+    right = scene.right_bgr.copy()
+    right[:, 70:] = 0
+    result = match(scene.left_bgr, right, _one_pass())
+    x = np.arange(scene.gt_px.shape[1])[None, :] - result.disparity_px
+    assert not result.valid[x >= 70 - 2].any()  # the match's 5 px window touches the blank columns
+    from mirrorstereo.match.semiglobal import create_sgbm, from_fixed_point, _compute_padded
+
+    config = _one_pass()
+    raw, has = from_fixed_point(_compute_padded(create_sgbm(config), scene.left_bgr, right, config), 0)
+    assert has[np.arange(scene.gt_px.shape[1])[None, :] - raw >= 70 - 2].mean() > 0.5  # what SGBM alone keeps
+    # elsewhere the one pass keeps its estimates, and they are right
+    keep = (x < 70 - 2) & ~scene.occluded
+    assert result.valid[keep].mean() >= 0.9
+    assert np.mean(np.abs(result.disparity_px - scene.gt_px)[keep & result.valid] <= 0.5) >= 0.95
+
+
+def test_one_pass_sgm_keeps_the_border_band(scene):
+    # a match past the image's left edge is not off the view's data: the padded band keeps its estimates
+    result = match(scene.left_bgr, scene.right_bgr, _one_pass())
+    band = (slice(None), slice(6, 16))
+    assert np.mean(result.valid[band]) >= 0.9
+
+
 def test_graphcut_potts(scene):
     config = MatcherConfig("graphcut", 16, window_size_px=3, graphcut=GraphCutConfig(smoothness="potts"))
     result = match(scene.left_bgr, scene.right_bgr, config)

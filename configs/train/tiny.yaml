@@ -19,13 +19,17 @@ trainer:
       save_dir: runs/tiny
       name: refine
   callbacks:
-    - class_path: pytorch_lightning.callbacks.ModelCheckpoint
+    - class_path: pytorch_lightning.callbacks.ModelCheckpoint  # the best validation so far
       init_args:
         monitor: val/epe
         mode: min
         save_top_k: 1
-        save_last: true
         filename: best-{epoch}-{step}
+    - class_path: pytorch_lightning.callbacks.ModelCheckpoint  # the newest state, and last.ckpt beside it
+      init_args:  # (Lightning 2.6 writes last.ckpt only when this callback saved: with a monitor, only on a new best)
+        save_top_k: 1
+        save_last: true
+        filename: latest-{epoch}-{step}
     - class_path: pytorch_lightning.callbacks.EMAWeightAveraging
       init_args:
         decay: 0.99

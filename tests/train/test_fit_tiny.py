@@ -115,6 +115,9 @@ def test_fit_checkpoint_validate_and_export(tmp_path, cache_dir):
     assert saved["data"]["cache_dir"] == str(cache_dir) and saved["trainer"]["max_epochs"] == 2
     checkpoints = log_dir / "checkpoints"
     assert (checkpoints / "last.ckpt").is_file() and list(checkpoints.glob("best-*.ckpt"))
+    # last.ckpt is the end of training, not the best validation's step (Lightning 2.6 skipped it unless a
+    # monitored callback saved: the first default run shipped nothing past step 500)
+    assert torch.load(checkpoints / "last.ckpt", weights_only=False)["global_step"] == cli.trainer.global_step
     fitted = {k: float(v) for k, v in cli.trainer.callback_metrics.items() if k.startswith("val/")}
 
     # Validating the last checkpoint reproduces the metrics logged at the end of training.

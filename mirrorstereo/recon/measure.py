@@ -8,8 +8,12 @@
   makes over one pixel (tan(max_slope_deg) Z / f) is, in a depth map, a jump between surfaces (or a
   surface too oblique to measure), and its block carries no area. The test uses depth steps, not the
   triangles' normals: on matched (noisy) or resampled surfaces the normals of single triangles scatter.
-  Blocks without four depths (matcher holes) are made up for: the area of the good blocks is scaled by
-  (blocks in the footprint) / (blocks with four depths).
+  Blocks without four depths (matcher holes) are made up for by their neighbourhood: each takes the
+  Gaussian-weighted (``fill_sigma_px``) mean area of the object's measured blocks around it. Most holes
+  lie along the silhouette (a third of the outermost blocks, the occluded left limb and the matcher's
+  rim), where a curved object's surface is steepest and its blocks largest; the object's mean block,
+  which made up for them before, is smaller (on development seeds 100-109, with the true labels: median
+  area error 6.6 % with the mean block, 4.2 % with the local one).
 * **volume**, closed against the background: (Z_bg - Z) integrated over the object's footprint, each
   pixel with its area at the object's depth, (Z / fx)(Z / fy): sum (Z_bg - Z) Z^2 / (fx fy), Z_bg the
   supporting background surface behind the pixel. It is the visible surface extruded along the lines of
@@ -42,6 +46,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from mirrorstereo.check import ValueRangeError, check_shape
@@ -61,11 +66,16 @@ class MeasureConfig:
             count as depth jumps and carry no area, degrees in (0, 90).
         box_quantile: the 3D box spans these quantiles of the points on each axis, in [0, 0.5).
         min_points: objects with fewer points with a depth get NaN measurements.
+        fill_sigma_px: a block without four depths takes the mean area of the object's measured blocks
+            weighted by a Gaussian of this sigma around it, px (0: the object's mean block). On
+            development seeds 100-109 the median area error was 4.1 % with 1.5 px (1 and 2 px alike),
+            5.9 % with the object's mean block.
     """
 
     max_slope_deg: float = 80.0
     box_quantile: float = 0.005
     min_points: int = 10
+    fill_sigma_px: float = 1.5
 
     def __post_init__(self) -> None:
         if not 0 < self.max_slope_deg < 90:
@@ -74,6 +84,8 @@ class MeasureConfig:
             raise ValueError(f"box_quantile: expected a value in [0, 0.5), got {self.box_quantile}")
         if isinstance(self.min_points, bool) or not isinstance(self.min_points, int) or self.min_points < 1:
             raise ValueError(f"min_points: expected an integer >= 1, got {self.min_points!r}")
+        if not self.fill_sigma_px >= 0:
+            raise ValueError(f"fill_sigma_px: expected a value >= 0, got {self.fill_sigma_px}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,6 +148,47 @@ def triangle_areas(points_mm: np.ndarray, focal_px: tuple[float, float], max_slo
     return area
 
 
+def _local_block_area(area: np.ndarray, block: np.ndarray, good: np.ndarray, holes: np.ndarray,
+                      ids: np.ndarray, sigma_px: float) -> np.ndarray:
+    """(H - 1, W - 1) float64 made-up area of each hole block, mm^2 (0 elsewhere): the Gaussian-weighted
+    mean of the areas of its object's good blocks (normalised convolution), the object's mean block where
+    none lies within reach.
+
+    Args:
+        area: (H - 1, W - 1) float block areas (:func:`triangle_areas`), mm^2.
+        block: (H - 1, W - 1) int label of each block's top-left pixel.
+        good: (H - 1, W - 1) bool, blocks inside one object with a finite area.
+        holes: (H - 1, W - 1) bool, blocks inside one object without four depths.
+        ids: the labels to fill (a loop over objects, each on its bounding box).
+        sigma_px: the Gaussian's sigma, px.
+    """
+    out = np.zeros(area.shape)
+    reach = int(math.ceil(4 * sigma_px)) + 1
+    height, width = area.shape
+
+    def blur(image: np.ndarray) -> np.ndarray:
+        return cv2.GaussianBlur(image, (0, 0), sigma_px, borderType=cv2.BORDER_CONSTANT)
+
+    for label in ids:
+        rows, cols = np.nonzero(holes & (block == label))
+        if rows.size == 0:
+            continue
+        box = (slice(max(rows.min() - reach, 0), min(rows.max() + reach + 1, height)),
+               slice(max(cols.min() - reach, 0), min(cols.max() + reach + 1, width)))
+        own = good[box] & (block[box] == label)
+        if not own.any():
+            continue  # nothing measured to make up from: the caller's scaling has nothing either
+        weighted = blur(np.where(own, area[box], 0.0))
+        weight = blur(own.astype(np.float64))
+        mean = float(area[good & (block == label)].mean())
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # weight 1e-3: no good block within about 3 sigma
+            local = np.where(weight > 1e-3, weighted / weight, mean)
+        target = holes[box] & (block[box] == label)
+        out[box][target] = local[target]
+    return out
+
+
 def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[float, float],
                     background_depth_mm: np.ndarray | None = None,
                     config: MeasureConfig = MeasureConfig()) -> tuple[ObjectMeasurement, ...]:
@@ -181,6 +234,13 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
     blocks_four = np.bincount(block[four], minlength=n)
     good = four & np.isfinite(area)
     area_sum = np.bincount(block[good], area[good], minlength=n)
+    if config.fill_sigma_px > 0:
+        holes = same & ~four
+        made_up = _local_block_area(area, block, good, holes, ids, config.fill_sigma_px)
+        area_sum += np.bincount(block[holes], made_up[holes], minlength=n)
+        scale = np.ones(n)  # every block counted already
+    else:
+        scale = blocks / np.maximum(blocks_four, 1)
 
     volume_sum = np.full(n, np.nan)
     volume_count = np.zeros(n)
@@ -205,8 +265,7 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
         centroid = sums[label] / c
         own = points_mm[(lab == label) & has_point].astype(np.float64)
         box_min, box_max = np.quantile(own, q, axis=0), np.quantile(own, 1 - q, axis=0)
-        area_mm2 = (float(area_sum[label] * blocks[label] / blocks_four[label]) if blocks_four[label]
-                    else math.nan)
+        area_mm2 = float(area_sum[label] * scale[label]) if blocks_four[label] else math.nan
         volume = (float(volume_sum[label] / volume_count[label] * pixels[label]) if volume_count[label]
                   else math.nan)
         out.append(ObjectMeasurement(int(label), int(pixels[label]), c, centroid, float(np.linalg.norm(centroid)),

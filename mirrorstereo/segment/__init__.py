@@ -2,7 +2,7 @@
 disparity (objects stand in front of a fitted background surface) and, optionally, a frame of the empty
 rig; plus the per-object IoU used to score it."""
 
-from mirrorstereo.segment.background import BackgroundSurface, fit_background_surface
+from mirrorstereo.segment.background import BackgroundSurface, fit_background_surface, refit_background_surface
 from mirrorstereo.segment.score import ObjectScore, match_objects
 from mirrorstereo.segment.watershed import (
     BACKGROUND,
@@ -22,6 +22,7 @@ __all__ = [
     "WatershedConfig",
     "fit_background_surface",
     "match_objects",
+    "refit_background_surface",
     "segment_objects",
     "view_data_mask",
 ]

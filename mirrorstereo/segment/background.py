@@ -4,7 +4,10 @@ A plane in space is a plane in disparity on a rectified pinhole pair: with Z = f
 a plane n . X = c, ``d + offset = (f B / c) (n_x (u - cx) / f + n_y (v - cy) / f + n_z)``, linear in
 (u, v). The matcher's constant offset keeps it linear. So a wall behind the objects is exactly
 ``order=1``; ``order=2`` absorbs a gently curved or folded background (wall plus floor seen far away,
-residual lens model error at the periphery).
+residual lens model error at the periphery). ``order=3`` is for :func:`refit_background_surface` only:
+once the objects are segmented, the wall's own pixels support a cubic, which follows the calibrated
+model's residual at the top of a convex-mirror view that a quadratic leaves (volume closed against the
+wall: median error 3.4 -> 2.2 % on development seeds 100-109).
 
 Example:
     >>> import numpy as np
@@ -28,10 +31,13 @@ MIN_FIT_PIXELS = 50  # below this a surface fit is meaningless (all-black or tex
 
 
 def _design(u: np.ndarray, v: np.ndarray, order: int) -> np.ndarray:
-    """(N, m) monomials of normalised coordinates: 1, u, v (order 1) plus u^2, u v, v^2 (order 2)."""
+    """(N, m) monomials of normalised coordinates: 1, u, v (order 1) plus u^2, u v, v^2 (order 2) plus
+    u^3, u^2 v, u v^2, v^3 (order 3)."""
     columns = [np.ones_like(u), u, v]
-    if order == 2:
+    if order >= 2:
         columns += [u * u, u * v, v * v]
+    if order >= 3:
+        columns += [u ** 3, u * u * v, u * v * v, v ** 3]
     return np.stack(columns, axis=-1)
 
 
@@ -41,8 +47,8 @@ class BackgroundSurface:
     least squares are well conditioned).
 
     Attributes:
-        coefficients: (3,) for order 1 or (6,) for order 2, float64, px.
-        order: 1 (plane) or 2 (quadratic surface).
+        coefficients: (3,), (6,) or (10,) for order 1, 2 or 3, float64, px.
+        order: 1 (plane), 2 (quadratic) or 3 (cubic surface).
         size: (w, h) of the map the surface was fitted on, px.
         inlier_fraction: share of the fitted valid pixels within the inlier band, in [0, 1].
     """
@@ -125,4 +131,50 @@ def fit_background_surface(disparity_px: np.ndarray, valid: np.ndarray, *, order
             break
         best = np.linalg.lstsq(A[inliers], values[inliers], rcond=None)[0]
     fraction = float(np.mean(np.abs(values - A @ best) < inlier_px))
+    return BackgroundSurface(best, order, (width, height), fraction)
+
+
+def refit_background_surface(surface: BackgroundSurface, disparity_px: np.ndarray, valid: np.ndarray, *,
+                             order: int = 3, inlier_px: float = 1.0, rounds: int = 3) -> BackgroundSurface:
+    """Least squares from a fitted surface, on pixels known to be background, possibly at a higher order.
+
+    :func:`fit_background_surface` has to tell the wall from the objects by RANSAC, which a cubic's ten
+    coefficients would make fragile; once the objects are segmented, their pixels are left out and the
+    inliers of the band around ``surface`` can carry a higher order.
+
+    Args:
+        surface: the starting surface (its band picks the first inliers).
+        disparity_px: (H, W) float px, the map ``surface`` was fitted on.
+        valid: (H, W) bool, the background pixels with a measured disparity.
+        order: 1, 2 or 3, the order of the refitted surface.
+        inlier_px: half width of the inlier band, px.
+        rounds: least-squares rounds (the band moves with the fit).
+
+    Returns:
+        The refitted surface; ``surface`` itself where fewer inliers than coefficients remain.
+
+    Raises:
+        ShapeError: shapes differ. ValueRangeError: bad order / band.
+    """
+    check_shape(disparity_px, ("H", "W"), "disparity_px")
+    check_shape(valid, disparity_px.shape, "valid")
+    if order not in (1, 2, 3):
+        raise ValueRangeError(f"order: expected 1, 2 or 3, got {order}")
+    if not inlier_px > 0:
+        raise ValueRangeError(f"inlier_px: expected a positive number, got {inlier_px}")
+    height, width = disparity_px.shape
+    rows, cols = np.nonzero(valid & np.isfinite(disparity_px))
+    values = disparity_px[rows, cols].astype(np.float64)
+    A = _design((cols - width / 2) / width, (rows - height / 2) / width, order)
+    predicted = surface.at(cols, rows)
+    best = None
+    for _ in range(rounds):
+        inliers = np.abs(values - predicted) < inlier_px
+        if inliers.sum() < A.shape[1]:
+            break
+        best = np.linalg.lstsq(A[inliers], values[inliers], rcond=None)[0]
+        predicted = A @ best
+    if best is None:
+        return surface
+    fraction = float(np.mean(np.abs(values - predicted) < inlier_px))
     return BackgroundSurface(best, order, (width, height), fraction)

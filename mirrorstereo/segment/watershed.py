@@ -6,6 +6,8 @@ significantly nearer. Sure foreground is the strongly nearer part, cut along dis
 objects that touch in the image stay two) and shrunk; sure background the part on the surface, shrunk;
 the band between them is left to ``cv2.watershed``, which floods it along the image. With a frame of the
 empty rig (``background_bgr``), the colour difference to it sharpens both markers and the flooding.
+Once the objects are labelled, the background surface is refitted on the background's own pixels at
+``refit_order`` (the surface the volumes close against).
 
 Holes of the matcher are filled with the farther of their row neighbours
 (:func:`~mirrorstereo.match.fill_scanline_background`, with the background surface closing each row's
@@ -39,7 +41,8 @@ import numpy as np
 from mirrorstereo.check import InputError, check_shape
 from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.fill import fill_scanline_background
-from mirrorstereo.segment.background import BackgroundSurface, fit_background_surface
+from mirrorstereo.match.texture import view_data
+from mirrorstereo.segment.background import BackgroundSurface, fit_background_surface, refit_background_surface
 
 NO_DATA = -1  # label outside the rectified view (no image data, no disparity)
 BACKGROUND = 0
@@ -76,6 +79,10 @@ class WatershedConfig:
             background.
         smooth_px: sigma of the Gaussian that smooths the image the watershed floods, px (0: none).
         seed: seeds the robust background fit.
+        refit_order: order (1, 2 or 3) of the background surface refitted, after labelling, on the pixels
+            labelled background (:func:`~mirrorstereo.segment.background.refit_background_surface`);
+            the returned ``background`` is that surface. 3: on development seeds 100-109 the volumes
+            closed against it were 2.2 % off (median) against 3.4 % with the quadratic fit.
     """
 
     background_order: int = 2
@@ -91,6 +98,7 @@ class WatershedConfig:
     difference_background: float = 12.0
     smooth_px: float = 1.0
     seed: int = 0
+    refit_order: int = 3
 
     def __post_init__(self) -> None:
         if self.background_order not in (1, 2):
@@ -109,6 +117,8 @@ class WatershedConfig:
             raise ValueError("difference_background must be >= 0 and below difference_foreground")
         if self.smooth_px < 0:
             raise ValueError(f"smooth_px: expected >= 0, got {self.smooth_px}")
+        if self.refit_order not in (1, 2, 3):
+            raise ValueError(f"refit_order: expected 1, 2 or 3, got {self.refit_order}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,11 +128,12 @@ class Segmentation:
     Attributes:
         labels: (H, W) int32: -1 no data (outside the view), 0 background, 1..count objects.
         count: number of objects.
-        background: the fitted background surface in matched disparity (px), or None where there was too
-            little disparity to fit one (then every pixel with data is background).
-        residual_px: (H, W) float32, hole-filled disparity minus the background surface, px (NaN outside
-            the data mask, or everywhere without a surface): how far in front of the background each
-            pixel stands.
+        background: the background surface in matched disparity (px), refitted on the pixels labelled
+            background (``refit_order``), or None where there was too little disparity to fit one (then
+            every pixel with data is background).
+        residual_px: (H, W) float32, hole-filled disparity minus the first (RANSAC) background surface,
+            px (NaN outside the data mask, or everywhere without a surface): how far in front of the
+            background each pixel stands, as the markers saw it.
     """
 
     labels: np.ndarray
@@ -142,19 +153,10 @@ def _erode(mask: np.ndarray, radius: int) -> np.ndarray:
 
 
 def view_data_mask(left_bgr: np.ndarray) -> np.ndarray:
-    """(H, W) bool: where a rectified view holds image data (rectification writes 0 outside the view).
-
-    A dark pixel inside the view survives: the mask is the non-zero pixels closed by a 5 px disk and with
-    holes that do not touch the border filled.
+    """(H, W) bool: where a rectified view holds image data (rectification writes 0 outside the view):
+    :func:`mirrorstereo.match.texture.view_data`, which the one-pass matcher also reads for the right view.
     """
-    check_shape(left_bgr, ("H", "W", 3), "left_bgr")
-    nonzero = (left_bgr.max(axis=2) > 0).astype(np.uint8)
-    closed = cv2.morphologyEx(nonzero, cv2.MORPH_CLOSE, _disk(2))
-    # fill interior holes: flood the outside from the border, what the flood misses is inside
-    padded = np.pad(1 - closed, 1, constant_values=1)
-    flood = padded.copy()
-    cv2.floodFill(flood, None, (0, 0), 2)
-    return (closed > 0) | (flood[1:-1, 1:-1] != 2)
+    return view_data(left_bgr)
 
 
 def _depth_edges(disparity_px: np.ndarray, valid: np.ndarray, step_px: float) -> np.ndarray:
@@ -194,6 +196,41 @@ def _difference(left_bgr: np.ndarray, background_bgr: np.ndarray, smooth_px: flo
     """(H, W) float32 max-over-channels |left - background|, 8-bit units, smoothed against sensor noise."""
     diff = cv2.absdiff(left_bgr, background_bgr).max(axis=2).astype(np.float32)
     return cv2.GaussianBlur(diff, (0, 0), max(smooth_px, 1.0))
+
+
+def _lines_by_colour(left_bgr: np.ndarray, markers: np.ndarray, lines: np.ndarray,
+                     grown: np.ndarray) -> np.ndarray:
+    """(H, W) int32 labels for the watershed line pixels: a line pixel next to an object goes to it where
+    its colour is nearer the mean colour of the object pixels than that of the background pixels in its
+    5 x 5 neighbourhood, else it keeps ``grown`` (the smallest neighbouring label).
+
+    A line pixel straddles the silhouette and its colour blends the two sides by its coverage, so the
+    nearer mean says on which side its centre lies. Giving every line pixel to the background shrank
+    the objects by about half a pixel along their whole outline (-2 % of their pixels, area -3 % with
+    the true depth, on development seeds 100-109), giving every one to the object grew them (+3 %).
+
+    Args:
+        left_bgr: (H, W, 3) uint8 BGR rectified left view (unsmoothed).
+        markers: (H, W) int32 cv2.watershed's output: -1 lines, 1 background, 2.. objects.
+        lines: (H, W) bool, ``markers == -1``.
+        grown: (H, W) int32, the line pixels' smallest neighbouring label.
+    """
+    beside = cv2.dilate(np.where(lines, 0, markers).astype(np.float32), _disk(1)).astype(np.int32)
+    image = left_bgr.astype(np.float32)
+    box = (5, 5)
+
+    def mean_colour(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        count = cv2.boxFilter(mask.astype(np.float32), -1, box, normalize=False)
+        total = cv2.boxFilter(image * mask[..., None], -1, box, normalize=False)
+        return total / np.maximum(count, 1)[..., None], count
+
+    object_mean, object_count = mean_colour(markers >= _WS_FIRST_OBJECT)
+    background_mean, background_count = mean_colour(markers == _WS_BACKGROUND)
+    nearer_object = (np.linalg.norm(image - object_mean, axis=-1)
+                     < np.linalg.norm(image - background_mean, axis=-1))
+    to_object = (lines & (beside >= _WS_FIRST_OBJECT) & (object_count > 0)
+                 & ((background_count == 0) | nearer_object))
+    return np.where(to_object, beside, grown).astype(np.int32)
 
 
 def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: WatershedConfig = WatershedConfig(), *,
@@ -269,6 +306,8 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
     markers = np.where(new_id[components] > 0, new_id[components], markers).astype(np.int32)
     n_objects = int(keep.sum())
     if n_objects == 0:
+        surface = refit_background_surface(surface, disparity.disparity_px, measured, order=config.refit_order,
+                                           inlier_px=config.inlier_px)
         return Segmentation(labels, 0, surface, residual)
 
     flood = left_bgr if difference is None else cv2.cvtColor(np.clip(difference, 0, 255).astype(np.uint8),
@@ -277,14 +316,15 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
         flood = cv2.GaussianBlur(flood, (0, 0), config.smooth_px)
     cv2.watershed(np.ascontiguousarray(flood), markers)
     # watershed lines (-1, also the whole image border) run on an object's outermost pixels, about half
-    # of which are object in truth: they take the smallest neighbouring label, i.e. the background where
-    # it is one of the two (on 20 random scenes: -2 % object area and mean IoU 0.952 this way, +4 % and
-    # 0.949 giving them to the object)
+    # of which are object in truth: each goes to the side whose colour it is nearer (on 20 random scenes:
+    # mean IoU 0.965 so, 0.952 giving them all to the background, 0.949 all to the object)
     lines = markers == -1
     far = np.float32(1 << 20)  # above any label: a line pixel never takes another line's value
     grown = cv2.erode(np.where(lines, far, markers).astype(np.float32), _disk(1))
     grown = np.where(grown >= far, _WS_BACKGROUND, grown).astype(np.int32)
-    markers = np.where(lines, grown, markers)
+    markers = np.where(lines, _lines_by_colour(left_bgr, markers, lines, grown), markers)
     labels = np.where(markers >= _WS_FIRST_OBJECT, markers - (_WS_FIRST_OBJECT - 1), BACKGROUND)
     labels = np.where(data, labels, NO_DATA).astype(np.int32)
+    surface = refit_background_surface(surface, disparity.disparity_px, measured & (labels == BACKGROUND),
+                                       order=config.refit_order, inlier_px=config.inlier_px)
     return Segmentation(labels, n_objects, surface, residual)

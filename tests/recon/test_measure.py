@@ -142,6 +142,32 @@ def test_volume_of_a_box_against_a_wall_and_holes_are_made_up_for():
     assert math.isnan(n.volume_mm3) and n.area_mm2 == pytest.approx(m.area_mm2)
 
 
+def test_holes_at_a_curved_rim_take_the_area_of_their_neighbourhood():
+    # a sphere (R 60 mm, 800 mm away) traced along the ideal view's rays; its 4 leftmost pixels in every
+    # row (the left limb the right view does not see) become holes. The limb is the steepest part, its
+    # blocks the largest: the object's mean block makes up for them 8 % short, the local mean of the
+    # measured blocks around each hole (fill_sigma_px) 5.8 % (the nearest measured blocks are less
+    # steep than the lost ones); both bounds are those figures with 0.5 points of margin
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    rays = np.stack([(u - CX) / F_PX, (v - CY) / F_PX, np.ones_like(u)], -1)
+    centre, radius = np.array([10.0, -5.0, 800.0]), 60.0
+    b, a = rays @ centre, (rays ** 2).sum(-1)
+    disc = b * b - a * (centre @ centre - radius ** 2)
+    hit = disc > 0
+    points = np.where(hit[..., None], rays * ((b - np.sqrt(np.maximum(disc, 0))) / a)[..., None], np.nan)
+    labels = hit.astype(np.int32)
+    (full,) = measure_objects(points, labels, (F_PX, F_PX))
+    limb = hit & (np.arange(W)[None, :] < np.argmax(hit, axis=1)[:, None] + 4)
+    holed = np.where(limb[..., None], np.nan, points)
+    (local,) = measure_objects(holed, labels, (F_PX, F_PX))
+    (mean,) = measure_objects(holed, labels, (F_PX, F_PX), config=MeasureConfig(fill_sigma_px=0))
+    assert limb.sum() > 200 and local.point_count == full.point_count - limb.sum()
+    assert -0.063 < local.area_mm2 / full.area_mm2 - 1 < 0
+    assert mean.area_mm2 / full.area_mm2 - 1 < -0.075
+    with pytest.raises(ValueError, match="fill_sigma_px"):
+        MeasureConfig(fill_sigma_px=-1.0)
+
+
 def test_reconstruct_objects_is_reconstruct_frames_chain_after_matching():
     # A layered fast pair (objects before a background) as an already rectified "frame": reconstruct_objects
     # on reconstruct_frame's own disparity must give exactly its labels, depths and measurements.
@@ -262,15 +288,18 @@ def test_rendered_objects_depth_distance_area_volume():
     # depth: median relative error of each object's pixels within 1 % (the bound); seeds 0-9
     # (30 objects): median 0.27 %, 26 of 30 within 1 %, worst 2.1 % (a cylinder at 900 mm)
     assert pinhole["depth"].max() <= 0.01, pinhole["depth"]
-    # distance of the centroid within 5 % (the bound; seeds 0-9: all 30 within 2.3 %)
+    # distance of the centroid within 5 % (the bound; seeds 0-9: all 30 within 2.2 %)
     assert pinhole["distance"].max() <= 0.05, pinhole["distance"]
-    # area and volume against the ray-traced truth, seeds 0-9: volume median 3.6 %, 19/30 within 5 %,
-    # worst 19 %; area median 6.7 %, 11/30 within 5 %, worst 21 %. The 5 % holds for the typical
-    # volume, not yet for the area: the matcher flattens the steep rims of curved objects (area -2 to
-    # -6 % on spheres even with the true labels) and the watershed footprint is a few per cent off.
-    # The bounds are those figures with margin for two seeds, so a regression shows.
-    assert np.median(pinhole["volume"]) <= 0.05 and pinhole["volume"].max() <= 0.25, pinhole["volume"]
-    assert np.median(pinhole["area"]) <= 0.10 and pinhole["area"].max() <= 0.30, pinhole["area"]
+    # area and volume against the ray-traced truth, seeds 0-9: area median 3.9 %, 18/30 within 5 %,
+    # worst 28 % (a box); volume median 3.0 %, 21/30 within 5 %, worst 16 % (before holes took their
+    # neighbourhood's area, watershed lines went by colour and the wall was refitted as a cubic: area
+    # 6.7 %, 11/30; volume 3.6 %, 19/30). The 5 % holds for the typical object, not for every
+    # one: the matcher's disparity on tilted box faces comes in steps (its subpixel estimate clusters),
+    # whose risers inflate the triangulated area (up to +54 % on development seeds), and it flattens the rims of
+    # curved objects. Seeds 0 and 1 here: area median 6.2 %, worst 27.9 %; volume median 2.6 %, worst
+    # 8.6 %. The bounds are those figures with margin, so a regression shows.
+    assert np.median(pinhole["volume"]) <= 0.04 and pinhole["volume"].max() <= 0.12, pinhole["volume"]
+    assert np.median(pinhole["area"]) <= 0.08 and pinhole["area"].max() <= 0.30, pinhole["area"]
     # the paper's formula, side by side (seeds 0-9: depth 29-64 % too near, median 55 %): no reading of
     # its d (any constant unit) and its Z origin fits, because its d -> 0 intercept k (k + 2F) / (k + F)
     # = 265 mm (camera to its own paraxial virtual image) does not depend on d's unit, while the

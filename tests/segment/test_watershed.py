@@ -4,12 +4,14 @@
 import numpy as np
 import pytest
 
+from mirrorstereo.check import ValueRangeError
 from mirrorstereo.match import Disparity, MatcherConfig
 from mirrorstereo.segment import (
     NO_DATA,
     WatershedConfig,
     fit_background_surface,
     match_objects,
+    refit_background_surface,
     segment_objects,
     view_data_mask,
 )
@@ -48,6 +50,37 @@ def test_background_prefers_the_far_surface_over_a_large_front_face():
     disparity[:, : int(0.55 * W)] = 30.0
     surface = fit_background_surface(disparity, np.ones((H, W), bool), order=2)
     assert np.allclose(surface.evaluate((H, W)), 10.0, atol=1e-3)
+
+
+def test_background_refit_on_the_background_pixels_follows_a_cubic_wall():
+    # a cubic wall a quadratic cannot follow (0.34 px off at worst), an object 15 px in front: refitted
+    # on the pixels outside the object at order 3, the wall is exact (float32 disparities: 1e-4 px)
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    un, vn = (u - W / 2) / W, (v - H / 2) / W
+    wall = (20 + 3 * un - 2 * vn + 4 * un * un + 6 * vn ** 3 + 5 * un ** 3).astype(np.float32)
+    disparity = wall.copy()
+    disparity[30:60, 40:80] += 15
+    quadratic = fit_background_surface(disparity, np.ones((H, W), bool), order=2)
+    assert np.abs(quadratic.evaluate((H, W)) - wall).max() > 0.1
+    background = np.ones((H, W), bool)
+    background[30:60, 40:80] = False
+    cubic = refit_background_surface(quadratic, disparity, background, order=3)
+    assert cubic.order == 3 and cubic.coefficients.shape == (10,) and cubic.inlier_fraction == 1.0
+    np.testing.assert_allclose(cubic.evaluate((H, W)), wall, atol=1e-4)
+    # too few pixels to refit: the surface comes back as it was
+    assert refit_background_surface(quadratic, disparity, np.zeros((H, W), bool)) is quadratic
+    with pytest.raises(ValueRangeError):
+        refit_background_surface(quadratic, disparity, background, order=4)
+
+
+def test_watershed_lines_go_to_the_side_whose_colour_they_share():
+    # a flat red square on a textured wall with exact disparities: the watershed's line along its
+    # outline takes the square's or the wall's label by colour, so the footprint is the square's (1200 px
+    # here; giving the whole line to the wall left 1147, 53 short)
+    image, disparity = _wall(3)
+    _paint(image, disparity, slice(30, 60), slice(40, 80), (40, 40, 220), 25.0)
+    seg = segment_objects(image, Disparity(disparity, np.ones((H, W), bool)))
+    assert seg.count == 1 and abs(int((seg.labels == 1).sum()) - 30 * 40) <= 8
 
 
 def test_background_fit_needs_data():
@@ -125,7 +158,7 @@ def test_match_objects_is_one_to_one_and_counts_false_positives():
 
 
 @pytest.mark.parametrize("field, value", [("background_order", 3), ("foreground_px", 0.5),
-                                          ("min_object_px", -1), ("smooth_px", -1.0)])
+                                          ("min_object_px", -1), ("smooth_px", -1.0), ("refit_order", 4)])
 def test_config_rejects_values_that_cannot_work(field, value):
     with pytest.raises(ValueError, match=field):
         WatershedConfig(**{field: value})
@@ -154,7 +187,7 @@ def _scene_iou(seed):
 
 def test_rendered_scenes_mean_iou():
     # acceptance: mean IoU >= 0.85 against the simulator's object ids. Three seeds here for time; over
-    # seeds 0-19 (61 objects) the mean is 0.952, the worst object 0.89 (see the report)
+    # seeds 0-19 (61 objects) the mean is 0.965, the worst object 0.89 (see the report)
     scores = [_scene_iou(seed) for seed in (0, 3, 7)]
     ious = np.concatenate([s.iou for s in scores])
     assert ious.mean() >= 0.85, ious

@@ -45,6 +45,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     bundle.add_argument("--train-config", default=None,
                         help="the training config (configs/train/NAME.yaml): its data.matcher settings and fill are "
                              "used, with the disparity range of the rig")
+    bundle.add_argument("--margin", default=None,
+                        help="logit margin a measured pixel's regressed value needs over its own: a number, or "
+                             "'auto' to choose it on the --train-config's validation pairs (default: the network's)")
     bundle.add_argument("--trusted", action="store_true",
                         help="allow pickled objects in the checkpoint (only for files you trust)")
     args = parser.parse_args(argv)
@@ -89,13 +92,59 @@ def _training_matcher(args: argparse.Namespace):
     return matcher, settings.get("fill", args.fill)
 
 
+def _validation_batches(train_config: str):
+    """The validation DataLoader of a training config (its cached pairs, generated if missing)."""
+    from mirrorstereo.check import ConfigError
+    from mirrorstereo.config import from_mapping
+    from mirrorstereo.io.yamlio import load_yaml
+    from mirrorstereo.match import MatcherConfig
+    from mirrorstereo.refine.lightning import RefineDataModule
+
+    data = load_yaml(train_config)
+    settings = dict(data.get("data", {})) if isinstance(data, dict) else {}
+    if "matcher" in settings:
+        settings["matcher"] = from_mapping(MatcherConfig, settings["matcher"], str(train_config), "data.matcher")
+    try:
+        module = RefineDataModule(**settings)
+    except TypeError as err:
+        raise ConfigError(f"{train_config}: data: {err}") from None
+    module.prepare_data()
+    return module.val_dataloader()
+
+
+def _margin(args: argparse.Namespace, net) -> dict | None:
+    """Apply --margin to ``net``; returns what to record in bundle.json (None: nothing was set)."""
+    from mirrorstereo.check import ConfigError
+    from mirrorstereo.refine.calibrate import choose_regressed_margin
+
+    if args.margin is None:
+        return None
+    if args.margin == "auto":
+        if not args.train_config:
+            raise ConfigError("--margin auto: needs --train-config (its validation pairs choose the margin)")
+        margin, table = choose_regressed_margin(net, _validation_batches(args.train_config))
+        print("regressed margin on the validation pairs (pooled bad-2 %): "
+              + ", ".join(f"{m:g}: {b:.2f}" for m, b in table.items()) + f" -> {margin:g}")
+        net.set_regressed_margin(margin)
+        return {"value": margin, "chosen_on": str(args.train_config), "val_bad2_pct": {str(m): round(b, 3)
+                                                                                       for m, b in table.items()}}
+    try:
+        net.set_regressed_margin(float(args.margin))
+    except (ValueError, MirrorStereoError):
+        raise ConfigError(f"--margin: expected a finite number >= 0 or 'auto', got {args.margin!r}") from None
+    return {"value": net.regressed_margin}
+
+
 def _bundle(args: argparse.Namespace) -> int:
-    from mirrorstereo.refine.export import export_bundle
+    from mirrorstereo.refine.export import export_bundle, load_network
 
     try:
         matcher, fill = _training_matcher(args) if args.train_config else (None, args.fill)
-        export_bundle(args.checkpoint, args.calib, args.out, int8=args.int8, matcher=matcher, fill=fill,
-                      near_mm=args.near_mm, trusted=args.trusted, log=print, scale=args.scale)
+        net = load_network(args.checkpoint, args.trusted)
+        margin = _margin(args, net)
+        export_bundle(net, args.calib, args.out, int8=args.int8, matcher=matcher, fill=fill,
+                      near_mm=args.near_mm, trusted=args.trusted, log=print, scale=args.scale,
+                      extra=None if margin is None else {"regressed_margin": margin})
     except MirrorStereoError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -328,7 +328,7 @@ def onnx_input_names(path: str | os.PathLike) -> list[str]:
 def export_bundle(source: RefineNet | str | os.PathLike, calib_path: str | os.PathLike, out_dir: str | os.PathLike,
                   int8: bool = False, matcher=None, fill: str = "scanline", near_mm: float = 400.0,
                   parity_size: tuple[int, int] = (257, 181), trusted: bool = False, log=None,
-                  scale: float = 1.0) -> dict:
+                  scale: float = 1.0, extra: dict | None = None) -> dict:
     """Write a deployable bundle (see :mod:`mirrorstereo.runtime.bundle` for the layout), all or nothing.
 
     Everything is staged in a hidden folder beside ``out_dir`` and renamed into place at the end; an
@@ -353,6 +353,7 @@ def export_bundle(source: RefineNet | str | os.PathLike, calib_path: str | os.Pa
         scale: size of the bundle's rectified views against the calibration's
             (:meth:`~mirrorstereo.rig.calibration.RigCalibration.rescaled`; e.g. 0.5 matches and refines at
             half resolution, about 4x less work); the bundle's ``rig-calib.yaml`` is the rescaled one.
+        extra: more JSON-able entries for ``bundle.json`` (e.g. how the network was calibrated).
 
     Returns:
         the manifest written to ``bundle.json``.
@@ -429,7 +430,7 @@ def export_bundle(source: RefineNet | str | os.PathLike, calib_path: str | os.Pa
             "network_max_disparity_px": float(net.max_disparity_px), "network": to_mapping(net.init_args),
             "matcher": to_mapping(matcher), "fill": fill, "inputs": names, "output": OUTPUT_NAME,
             "calibration_sha256": hashlib.sha256(calib_path.read_bytes()).hexdigest(),
-            "files": files, "parity": figures,
+            "files": files, "parity": figures, **(extra or {}),
         }
         (staging / layout.BUNDLE_FILE).write_text(json.dumps(manifest, indent=2) + "\n")
         os.chmod(staging, 0o777 & ~_umask())

@@ -105,6 +105,10 @@ class RefineNet(nn.Module):
             neighbours' candidates (:func:`mirrorstereo.match.refine_input.row_candidates`) and, per
             pixel, logits over :data:`CHOICES` (the input, the nearer neighbour, the interpolation, the
             regressed value); the output is the value with the largest logit (see :meth:`choices`).
+        regressed_margin: a measured pixel takes the regressed value only where its logit beats the
+            input's by this margin (>= 0; chosen after training on the validation split,
+            :func:`mirrorstereo.refine.calibrate.choose_regressed_margin`: the trained choice is
+            overconfident there).
         stem_convs: convolutions at 1/2 resolution in the stem, 1 or 2.
         head_kernel: kernel of the output head at 1/2 resolution, 1 or 3 (1: 9x fewer multiply-adds in the
             most expensive single layer; the decoder's 3 x 3 before it gives the spatial context).
@@ -113,7 +117,7 @@ class RefineNet(nn.Module):
     def __init__(self, max_disparity_px: float = 64.0, channels: tuple[int, int, int] = (16, 24, 32),
                  context_dilations: tuple[int, ...] = (1, 2, 4), select: bool = True,
                  error_input: bool = False, candidates: bool = False, stem_convs: int = 2,
-                 head_kernel: int = 3) -> None:
+                 head_kernel: int = 3, regressed_margin: float = 0.0) -> None:
         super().__init__()
         check_positive(max_disparity_px, "max_disparity_px")
         if len(channels) != 3 or any(int(c) < 1 for c in channels):
@@ -130,6 +134,7 @@ class RefineNet(nn.Module):
                           "context_dilations": [int(d) for d in context_dilations], "select": bool(select),
                           "error_input": bool(error_input), "candidates": bool(candidates),
                           "stem_convs": int(stem_convs), "head_kernel": int(head_kernel)}
+        self.set_regressed_margin(regressed_margin)
         self.select = bool(select)
         self.error_input = bool(error_input)
         self.candidates = bool(candidates)
@@ -151,6 +156,14 @@ class RefineNet(nn.Module):
         # Start as the identity: the untrained network returns its input and training learns corrections.
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
+
+    def set_regressed_margin(self, margin: float) -> None:
+        """Set ``regressed_margin`` (see the class docstring), recorded in :attr:`init_args`."""
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not margin >= 0 \
+                or margin == float("inf"):
+            raise ValueRangeError(f"regressed_margin: expected a finite number >= 0, got {margin!r}")
+        self.regressed_margin = float(margin)
+        self.init_args["regressed_margin"] = self.regressed_margin
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -215,6 +228,8 @@ class RefineNet(nn.Module):
         # broadcast multiply-add are cheaper than a (B, 4, H, W) Where.
         penalty = valid * _MEASURED_PENALTY.to(valid) + _HOLE_PENALTY.to(valid)
         logits = logits.clamp(-LOGIT_BOUND, LOGIT_BOUND) + MASKED_LOGIT * penalty
+        if self.regressed_margin:
+            logits = logits - self.regressed_margin * _HOLE_PENALTY.to(logits)  # the regressed logit only
         return torch.cat([disparity, candidates, regressed], dim=1), logits
 
     def parts(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor,

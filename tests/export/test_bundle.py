@@ -152,3 +152,25 @@ def test_disparity_refines_by_default_and_not_with_no_refine(bundle_dir, tmp_pat
     assert np.isfinite(read_pfm(tmp_path / "a.pfm")).all()  # dense
     assert main(args + ["--bundle", str(bundle_dir), "--no-refine", "--out", str(tmp_path / "b.pfm")]) == 0
     assert "not refined: --no-refine" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("margin, needs", [("-1", "--margin"), ("lots", "--margin"), ("auto", "--train-config")])
+def test_bad_margin_is_one_line(bundle_dir, tmp_path, capsys, margin, needs):
+    from export.__main__ import main as export_main
+
+    code = export_main(["bundle", str(bundle_dir / WEIGHTS_FILE), "--calib", str(bundle_dir / "rig-calib.yaml"),
+                        "--margin", margin, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and needs in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_margin_is_recorded_in_the_bundle(bundle_dir, tmp_path):
+    from export.__main__ import main as export_main
+
+    out = tmp_path / "out"
+    assert export_main(["bundle", str(bundle_dir / WEIGHTS_FILE), "--calib", str(bundle_dir / "rig-calib.yaml"),
+                        "--margin", "0.75", "--out", str(out)]) == 0
+    manifest = json.loads((out / BUNDLE_FILE).read_text())
+    assert manifest["regressed_margin"] == {"value": 0.75} and manifest["network"]["regressed_margin"] == 0.75
+    assert Bundle.load(out).manifest["network"]["regressed_margin"] == 0.75

@@ -121,10 +121,16 @@ def print_objects(objects) -> None:
         print(f"{o.label:>6} {o.distance_mm:>12.1f} {o.area_mm2:>11.0f} {o.volume_mm3:>12.0f} {o.point_count:>7}")
 
 
-def _matcher(name: str, max_disparity: int):
+def _matcher(name: str, max_disparity: int, bundle=None):
+    """The settings of matcher ``name`` over 0..``max_disparity``: a refining ``bundle``'s own (the model's
+    input must come from the matcher it was trained on) where it names the same matcher, else the defaults."""
+    import dataclasses
+
     from mirrorstereo.match import MatcherConfig
 
     try:
+        if bundle is not None and bundle.matcher.name == name:
+            return dataclasses.replace(bundle.matcher, max_disparity_px=max_disparity)
         return MatcherConfig(name=name, max_disparity_px=max_disparity)
     except ValueError as err:
         raise InputError(f"matcher settings: {err}") from None
@@ -156,8 +162,8 @@ def cmd_disparity(args: argparse.Namespace) -> None:
     if left.shape != right.shape:
         raise InputError(f"{args.right}: {right.shape[1]}x{right.shape[0]} px does not match {args.left}'s "
                          f"{left.shape[1]}x{left.shape[0]}")
-    config = _matcher(args.matcher, args.max_disparity)
     bundle = None if args.no_refine else _bundle_or_none(args.bundle)
+    config = _matcher(args.matcher, args.max_disparity, bundle)
     refiner = None if bundle is None else bundle.refiner("dynamic")
     t0 = time.perf_counter()
     result = match(left, right, config)
@@ -200,7 +206,7 @@ class _Setup:
             self.matcher = bundle.matcher
         else:
             max_d = args.max_disparity or max_disparity_px(self.calib, args.near_mm)
-            self.matcher = _matcher(args.matcher or "sgm", max_d)
+            self.matcher = _matcher(args.matcher or "sgm", max_d, None if args.no_refine else bundle)
         self.refiner = None
         if bundle is not None and not args.no_refine:
             self.refiner = bundle.refiner("auto", tuple(self.calib.rectified_size))

@@ -4,6 +4,8 @@ after the first run), rectify, match, and compare with the simulator's truth.
 
 from __future__ import annotations
 
+import dataclasses
+
 import hashlib
 import json
 import os
@@ -122,6 +124,8 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
     rectifier = RemapRectifier(*maps, frame_size=calib.frame_size)
     near = rig.working_range_mm[0] + rig.edge_distance_mm
     config = MatcherConfig(name=matcher, max_disparity_px=max_disparity_px(calib, near))
+    if bundle is not None and bundle.matcher.name == matcher:  # the input the model was trained on
+        config = dataclasses.replace(bundle.matcher, max_disparity_px=config.max_disparity_px)
     refiner = None if bundle is None else bundle.refiner("auto", tuple(calib.rectified_size))
     log(f"refinement: {'applied (' + refiner.name + ')' if refiner is not None else 'not applied (classical result)'}")
     result = reconstruct_frame(frame.image, calib, config, rectifier, rig=rig, depth_model=depth_model,

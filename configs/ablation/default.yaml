@@ -9,7 +9,8 @@
 matchers:
   - {name: sad, window_size_px: 9}
   - {name: ssd, window_size_px: 9}
-  - {name: sgm, window_size_px: 5}  # the SGM the shipped RefineNet was trained on (configs/train/default.yaml)
+  # the SGM the shipped RefineNet was trained on (configs/train/default.yaml): 3-way SGBM, one-pass check
+  - {name: sgm, window_size_px: 5, lr_tolerance_px: .inf, sgm: {mode: sgbm_3way, disp12_max_diff: 1}}
   - {name: graphcut, window_size_px: 3, max_frames: 1, graphcut: {label_step_px: 1}}
 post: [none, scanline, wls, refine_torch, refine_onnx, refine_int8]
 datasets: [pairs, rig, motorcycle]

@@ -2,14 +2,15 @@
 #   python -m train fit --config configs/train/default.yaml
 # 2000 simulated 256 x 192 pairs (a quarter of them ray traced through the calibrated default rig and
 # rectified, the rest fast layered pairs) and their SGM disparity are generated once into runs/cache
-# (a few minutes with 2 processes, ~1.5 GB), then read from memory: on a CPU the data, not the network,
-# is what costs. The network is fully convolutional, so it runs at any view size afterwards.
+# (1.5 min with 2 processes, ~1.5 GB), then read from memory. The whole run took 23.0 min on 2 cores.
+# The network is fully convolutional, so it runs at any view size afterwards. The shipped bundles are
+# exported from last.ckpt with --margin auto (README).
 seed_everything: 0
 trainer:
   accelerator: cpu
   devices: 1
   strategy: auto
-  max_epochs: 20  # 5000 steps, about 0.28 s each on 2 quiet cores: ~24 min, plus the data (~5 min, once)
+  max_epochs: 20  # 5000 steps, about 0.26 s each on 2 cores: ~21 min, plus the data (~1.5 min, once)
   max_time: "00:00:29:00"  # a guard only: the run is decided by max_epochs (a time limit would not be reproducible)
   check_val_every_n_epoch: 2
   log_every_n_steps: 25
@@ -22,13 +23,17 @@ trainer:
       save_dir: runs/default
       name: refine
   callbacks:
-    - class_path: pytorch_lightning.callbacks.ModelCheckpoint
+    - class_path: pytorch_lightning.callbacks.ModelCheckpoint  # the best validation so far
       init_args:
-        monitor: val/epe
+        monitor: val/bad2  # what the ablation and the issue score (val EPE kept falling while bad-2 rose)
         mode: min
         save_top_k: 1
-        save_last: true
         filename: best-{epoch}-{step}
+    - class_path: pytorch_lightning.callbacks.ModelCheckpoint  # the newest state, and last.ckpt beside it
+      init_args:  # (Lightning 2.6 writes last.ckpt only when this callback saved: with a monitor, only on a new best)
+        save_top_k: 1
+        save_last: true
+        filename: latest-{epoch}-{step}
     - class_path: pytorch_lightning.callbacks.EMAWeightAveraging
       init_args:
         decay: 0.998  # validation and checkpoints use the average: far less step-to-step noise
@@ -44,6 +49,8 @@ model:
       select: true
       error_input: true  # the photometric error of the initial disparity
       candidates: true   # choose among exact values (input, nearer neighbour, interpolation, regressed)
+      stem_convs: 1      # the edge budget: 5.4 ms in onnxruntime at 320 x 240 on 2 cores, 7.7 ms with 2 and a 3 x 3 head
+      head_kernel: 1
   optimizer:
     class_path: torch.optim.AdamW
     init_args:
@@ -62,10 +69,15 @@ model:
 data:
   size: [256, 192]
   max_disparity_px: 64
-  matcher:
+  matcher:  # the edge SGM: OpenCV's 3-way SGBM with its own one-pass left-right check (4x faster than the
+    # 5-direction SGBM and the two-pass check; Middlebury Motorcycle valid bad-2 5.7 % vs 5.2 %, density 95 vs 91 %)
     name: sgm
     max_disparity_px: 64
     window_size_px: 5
+    lr_tolerance_px: .inf  # no second pass: disp12_max_diff checks inside SGBM
+    sgm:
+      mode: sgbm_3way
+      disp12_max_diff: 1
   fill: scanline
   photometric: true
   rig: default

@@ -19,11 +19,11 @@ matchers:
     data_truncation: 200.0, contrast_threshold: 8.0, iterations: 2, label_step_px: 1}
 - name: sgm
   window_size_px: 5
-  lr_tolerance_px: 1.0
+  lr_tolerance_px: inf
   subpixel: true
   max_frames: null
-  sgm: {p1: null, p2: null, disp12_max_diff: -1, pre_filter_cap: 63, uniqueness_ratio: 10,
-    speckle_window_size: 100, speckle_range: 2, mode: sgbm}
+  sgm: {p1: null, p2: null, disp12_max_diff: 1, pre_filter_cap: 63, uniqueness_ratio: 10,
+    speckle_window_size: 100, speckle_range: 2, mode: sgbm_3way}
   graphcut: {smoothness: truncated_linear, smoothness_weight: 10.0, truncation_px: 4.0,
     data_truncation: 200.0, contrast_threshold: 8.0, iterations: 2, label_step_px: 1}
 - name: graphcut

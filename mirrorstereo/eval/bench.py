@@ -159,9 +159,9 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
     if tuple(size) != (w, h):
         small_l, small_r = (cv2.resize(v, tuple(size), interpolation=cv2.INTER_AREA) for v in (left, right))
         scale = size[0] / w
-        small_matcher = type(bundle.matcher)(**{**_fields(bundle.matcher),
-                                                "max_disparity_px": max(16, int(16 * round(
-                                                    bundle.matcher.max_disparity_px * scale / 16)))})
+        # the bundle's range scaled, as 16 k disparities 0..16 k - 1 (SGBM's multiple)
+        sixteens = max(1, round((bundle.matcher.max_disparity_px + 1) * scale / 16))
+        small_matcher = type(bundle.matcher)(**{**_fields(bundle.matcher), "max_disparity_px": 16 * sixteens - 1})
         small_measured = match(small_l, small_r, small_matcher)
         pairs[tuple(size)] = (small_l, small_r, small_measured, fill_holes(small_measured, small_l, bundle.fill))
         rows[f"match {bundle.matcher.name} {size[0]}x{size[1]} 0..{small_matcher.max_disparity_px}"] = \

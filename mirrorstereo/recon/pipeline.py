@@ -38,12 +38,12 @@ import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
 from mirrorstereo.match import Disparity, MatcherConfig, fill_holes, match
-from mirrorstereo.match.texture import textured, window_inside
+from mirrorstereo.match.texture import textured, view_data, window_inside
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
 from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
-from mirrorstereo.segment import WatershedConfig, segment_objects, view_data_mask
+from mirrorstereo.segment import WatershedConfig, segment_objects
 
 Rectifier = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 # (left_bgr, right_bgr, measured, filled) -> (h, w) float32 refined disparity, px (matched convention)
@@ -155,7 +155,7 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
     rectifier = _default_rectifier(calib) if rectifier is None else rectifier
     left, right = rectifier(frame_bgr)
     background_left = None if background_frame_bgr is None else rectifier(background_frame_bgr)[0]
-    data = view_data_mask(left)
+    data = view_data(left)
     if hasattr(rectifier, "valid_masks"):
         data &= rectifier.valid_masks()[0]
     # a matching window that reaches past the view's data edge sees the edge as texture: keep only pixels

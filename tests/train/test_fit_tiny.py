@@ -44,7 +44,8 @@ def test_print_config_shows_the_resolved_schema(config, capsys):
     printed = yaml.safe_load(capsys.readouterr().out)
     assert printed["model"]["net"]["class_path"] == "mirrorstereo.refine.RefineNet"
     assert printed["data"]["matcher"]["name"] == "sgm"
-    assert printed["data"]["matcher"]["sgm"]["mode"] == "sgbm"  # defaults of the typed schema filled in
+    # defaults of the typed schema filled in (neither config sets SGBM's uniqueness ratio)
+    assert printed["data"]["matcher"]["sgm"]["uniqueness_ratio"] == 10
 
 
 @pytest.mark.parametrize("section, key", [("data", "bogus_key"), ("matcher", "window_px"), ("model", "hole_wieght")])

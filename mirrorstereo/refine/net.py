@@ -59,10 +59,10 @@ STRIDE = 8  # three stride-2 stages
 CHOICES = ("input", "nearer", "interpolated", "regressed")  # the values a ``candidates`` network picks from
 MASKED_LOGIT = -1e4  # added to the logit of a value a pixel may not pick (finite: exports and softmax stay NaN-free)
 LOGIT_BOUND = 1e3  # |logit| before the mask is added (trained logits stay within tens)
-# per CHOICES: a hole may not pick the regressed value (penalty 1 at valid = 0); a measured pixel may not pick
-# its neighbours' values (1 - 1 = 0 for the regressed value, 0 + 1 for nearer and interpolated at valid = 1)
-_HOLE_PENALTY = torch.tensor([0.0, 0.0, 0.0, 1.0]).view(1, 4, 1, 1)
-_MEASURED_PENALTY = torch.tensor([0.0, 1.0, 1.0, -1.0]).view(1, 4, 1, 1)
+# per CHOICES: the mask penalty is _REGRESSED + valid * _MEASURED_SHIFT: a hole may not pick the regressed value,
+# a measured pixel may not pick its neighbours' values (1 - 1 = 0 for the regressed value, 0 + 1 for the others)
+_REGRESSED = torch.tensor([0.0, 0.0, 0.0, 1.0]).view(1, 4, 1, 1)
+_MEASURED_SHIFT = torch.tensor([0.0, 1.0, 1.0, -1.0]).view(1, 4, 1, 1)
 
 
 def _conv(in_channels: int, out_channels: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
@@ -226,10 +226,10 @@ class RefineNet(nn.Module):
         # [0, 0, 0, 1] at a hole and [0, 1, 1, 0] at a measured pixel, times MASKED_LOGIT; the logits are
         # bounded first, so a masked value never wins whatever the weights. In onnxruntime a clip and a
         # broadcast multiply-add are cheaper than a (B, 4, H, W) Where.
-        penalty = valid * _MEASURED_PENALTY.to(valid) + _HOLE_PENALTY.to(valid)
+        penalty = valid * _MEASURED_SHIFT.to(valid) + _REGRESSED.to(valid)
         logits = logits.clamp(-LOGIT_BOUND, LOGIT_BOUND) + MASKED_LOGIT * penalty
         if self.regressed_margin:
-            logits = logits - self.regressed_margin * _HOLE_PENALTY.to(logits)  # the regressed logit only
+            logits = logits - self.regressed_margin * _REGRESSED.to(logits)
         return torch.cat([disparity, candidates, regressed], dim=1), logits
 
     def parts(self, left: torch.Tensor, disparity: torch.Tensor, valid: torch.Tensor,

@@ -53,12 +53,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "bundle":
         return _bundle(args)
-    from mirrorstereo.refine.export import export_refine, quantize_int8, simulated_calibration
+    from mirrorstereo.refine.export import export_refine, quantisation_pairs, quantize_int8
 
     try:
         result = export_refine(args.checkpoint, args.out, args.size, trusted=args.trusted)
         if args.int8:
-            calibration = simulated_calibration(args.size, result["max_disparity_px"], names=result["input_names"])
+            calibration = quantisation_pairs(args.size, result["max_disparity_px"], names=result["input_names"])
             result["int8"] = quantize_int8(result["static"], result["static"].with_name("refine_int8.onnx"),
                                            calibration)
     except MirrorStereoError as err:

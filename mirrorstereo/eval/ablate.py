@@ -531,7 +531,8 @@ def _folder_dataset(settings: FolderData) -> EvalDataset:
 
 
 def _rig_dataset(settings: RigData, log: Callable[[str], None]) -> EvalDataset:
-    from mirrorstereo.eval.demo import simulated_calibration, true_measurements
+    from mirrorstereo.calib.simulated import simulated_calibration
+    from mirrorstereo.eval.demo import true_measurements
     from mirrorstereo.recon import max_disparity_px
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.rig.spec import load_rig, rig_path

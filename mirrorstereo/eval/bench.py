@@ -267,7 +267,7 @@ def _temporary_bundle(rig, log):
     import tempfile
     from pathlib import Path
 
-    from mirrorstereo.eval.demo import simulated_calibration
+    from mirrorstereo.calib.simulated import simulated_calibration
     from mirrorstereo.refine.export import export_bundle
     from mirrorstereo.refine.net import RefineNet
 

@@ -5,79 +5,13 @@ after the first run), rectify, match, and compare with the simulator's truth.
 from __future__ import annotations
 
 import dataclasses
-
-import hashlib
-import json
-import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from mirrorstereo import __version__
-from mirrorstereo.config import to_mapping
-from mirrorstereo.io import load_yaml, save_yaml
-from mirrorstereo.rig.calibration import RigCalibration, load_calibration, save_calibration
+from mirrorstereo.calib.simulated import SimulatedCalibration, simulated_calibration
 from mirrorstereo.rig.spec import RigSpec
-
-# The distortion model each shipped rig calibrates best with (see `mirrorstereo calib-check`).
-CALIBRATION_MODEL = {"default": "standard", "planar": "standard", "wide": "thin_prism"}
-
-
-def cache_dir() -> Path:
-    """Where calibrations made from rendered boards are kept: $MIRRORSTEREO_CACHE or ~/.cache/mirrorstereo."""
-    root = os.environ.get("MIRRORSTEREO_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mirrorstereo"
-    return Path(root)
-
-
-@dataclass(frozen=True, eq=False)
-class SimulatedCalibration:
-    """A calibration made by the calibrate stage from rendered boards, plus what only a simulation knows.
-
-    Attributes:
-        calib: the calibration (what a user of a real rig would have).
-        pose: (R (3, 3), t (3,)) X_left = R X_world + t, mm, estimated from the boards' true corners; used
-            only to carry the simulator's truth into the left camera frame for evaluation.
-        path: the cached calibration file.
-    """
-
-    calib: RigCalibration
-    pose: tuple[np.ndarray, np.ndarray]
-    path: Path
-
-
-def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 20, seed: int = 1,
-                          refresh: bool = False, log=print) -> SimulatedCalibration:
-    """Calibrate ``rig`` from ``boards`` rendered boards, or load the cached result of the same inputs."""
-    from mirrorstereo.calib import CalibrationOptions, calibrate_frames
-    from mirrorstereo.calib.accuracy import left_camera_pose
-    from mirrorstereo.sim.board import BoardSpec, render_boards
-
-    model = model or CALIBRATION_MODEL.get(rig.name, "standard")
-    board = BoardSpec()
-    key = json.dumps({"rig": to_mapping(rig), "model": model, "boards": boards, "seed": seed,
-                      "board": to_mapping(board), "version": __version__}, sort_keys=True)
-    digest = hashlib.sha256(key.encode()).hexdigest()[:12]
-    path = cache_dir() / f"{rig.name}-{model}-{digest}.yaml"
-    pose_path = path.with_suffix(".pose.yaml")
-    if path.exists() and pose_path.exists() and not refresh:
-        pose = load_yaml(pose_path)
-        log(f"calibration: cached {path}")
-        return SimulatedCalibration(load_calibration(path), (np.asarray(pose["R"]), np.asarray(pose["t"])), path)
-    t0 = time.perf_counter()
-    log(f"calibration: rendering {boards} boards through rig {rig.name!r} (first run only)")
-    frames = render_boards(rig, board, boards, seed=seed)
-    options = CalibrationOptions(board_corners=board.corners, square_mm=board.square_mm, model=model)
-    calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=rig.name)
-    pose = left_camera_pose(calib, [f.image for f, _ in frames], [c for _, c in frames], board.corners,
-                            board.square_mm)
-    save_yaml(pose_path, {"R": pose[0].tolist(), "t": pose[1].tolist()})
-    save_calibration(path, calib)
-    log(f"calibration: RMS {report.rms_px[0]:.3f}/{report.rms_px[1]:.3f} px, baseline {calib.baseline_mm:.2f} mm "
-        f"({time.perf_counter() - t0:.0f} s) -> {path}")
-    return SimulatedCalibration(calib, pose, path)
-
 
 def true_measurements(rig: RigSpec, scene, truth, sim_calib: SimulatedCalibration, maps) -> list:
     """The same measurements applied to the simulator's truth (a ``RectifiedTruth``: true points and

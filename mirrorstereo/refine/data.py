@@ -140,10 +140,9 @@ def make_item(seed: int, size: tuple[int, int], max_disparity_px: float, matcher
 @functools.lru_cache(maxsize=4)
 def _rig_chain(name: str):
     # The rig's calibration from rendered boards (cached on disk after the first run, ~30 s) and its
-    # remap rectifier. The calibration helper lives with the demo in eval (imported here lazily: only
-    # rig pairs need it).
+    # remap rectifier (imported here lazily: only rig pairs need them).
+    from mirrorstereo.calib.simulated import simulated_calibration
     from mirrorstereo.config import resolve_config
-    from mirrorstereo.eval.demo import simulated_calibration
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.rig.spec import load_rig
     from mirrorstereo.runtime.remap import RemapRectifier

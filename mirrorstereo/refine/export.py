@@ -282,8 +282,8 @@ def export_refine(checkpoint: str | os.PathLike, out_dir: str | os.PathLike, siz
             "max_disparity_px": net.max_disparity_px, "input_names": tuple(net.input_names)}
 
 
-def simulated_calibration(size: tuple[int, int], max_disparity_px: float, pairs: int = 16, base_seed: int = 5_000_000,
-                          names: tuple[str, ...] = INPUT_NAMES) -> list[tuple[np.ndarray, ...]]:
+def quantisation_pairs(size: tuple[int, int], max_disparity_px: float, pairs: int = 16, base_seed: int = 5_000_000,
+                       names: tuple[str, ...] = INPUT_NAMES) -> list[tuple[np.ndarray, ...]]:
     """Network inputs ``names`` of ``pairs`` simulated pairs (SGM, scanline fill), batch 1 each, for
     :func:`quantize_int8`.
 
@@ -414,7 +414,7 @@ def export_bundle(source: RefineNet | str | os.PathLike, calib_path: str | os.Pa
         log(f"parity vs torch: static {figures['static_max_abs_px']:.2e} px at {size[0]}x{size[1]}, dynamic "
             f"{figures['dynamic_max_abs_px']:.2e} px at {parity_size[0]}x{parity_size[1]}")
         if int8:
-            calibration = simulated_calibration(parity_size, net.max_disparity_px, names=tuple(net.input_names))
+            calibration = quantisation_pairs(parity_size, net.max_disparity_px, names=tuple(net.input_names))
             quantised = quantize_int8(dynamic, staging / layout.INT8_FILE, calibration)
             figures.update(int8_difference(quantised, net, parity_size))
             log(f"int8 vs torch at {parity_size[0]}x{parity_size[1]}: max {figures['int8_max_abs_px']:.3f} px, "
@@ -455,7 +455,7 @@ def _umask() -> int:
 
 def int8_difference(path: str | os.PathLike, net: RefineNet, size: tuple[int, int], seed: int = 2) -> dict:
     """|INT8 onnxruntime - torch float32| on one simulated pair of (w, h) ``size``: max and mean, px."""
-    sample = simulated_calibration(size, net.max_disparity_px, pairs=1, base_seed=6_000_000 + seed,
+    sample = quantisation_pairs(size, net.max_disparity_px, pairs=1, base_seed=6_000_000 + seed,
                                    names=tuple(net.input_names))[0]
     with torch.no_grad():
         expected = net(*(torch.from_numpy(a) for a in sample)).numpy()

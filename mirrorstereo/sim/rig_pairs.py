@@ -27,7 +27,7 @@ gamma, as a lookup table.
 
 Example (skipped by the test run: the first calibration renders and calibrates boards, ~30 s):
     >>> from mirrorstereo.config import resolve_config
-    >>> from mirrorstereo.eval.demo import simulated_calibration
+    >>> from mirrorstereo.calib.simulated import simulated_calibration
     >>> from mirrorstereo.rectify import rectification_maps
     >>> from mirrorstereo.rig.spec import load_rig
     >>> from mirrorstereo.runtime.remap import RemapRectifier

@@ -2,7 +2,7 @@
 #   python -m train fit --config configs/train/default.yaml
 # 2000 simulated 256 x 192 pairs (a quarter of them ray traced through the calibrated default rig and
 # rectified, the rest fast layered pairs) and their SGM disparity are generated once into runs/cache
-# (1.5 min with 2 processes, ~1.5 GB), then read from memory. The whole run took 23.0 min on 2 cores.
+# (1.5 min with 2 processes, ~1.5 GB), then read from memory.
 # The network is fully convolutional, so it runs at any view size afterwards. The shipped bundles are
 # exported from last.ckpt with --margin auto (README).
 seed_everything: 0
@@ -10,7 +10,7 @@ trainer:
   accelerator: cpu
   devices: 1
   strategy: auto
-  max_epochs: 20  # 5000 steps, about 0.26 s each on 2 cores: ~21 min, plus the data (~1.5 min, once)
+  max_epochs: 16  # 4000 steps, about 0.3 s each on 2 cores (a surface fit per sample): ~20 min, plus the data (~1.5 min, once)
   max_time: "00:00:29:00"  # a guard only: the run is decided by max_epochs (a time limit would not be reproducible)
   check_val_every_n_epoch: 2
   log_every_n_steps: 25
@@ -59,7 +59,7 @@ model:
   scheduler:
     class_path: torch.optim.lr_scheduler.CosineAnnealingLR
     init_args:
-      T_max: 5000  # steps: 20 epochs x 250 batches
+      T_max: 4000  # steps: 16 epochs x 250 batches
       eta_min: 0.00005
   hole_weight: 2.0
   beta_px: 1.0

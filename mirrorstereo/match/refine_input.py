@@ -10,11 +10,15 @@ Every feature is a (1, C, H, W) float32 array named as the ONNX input that takes
   of the left view and the right view sampled at x - d (bilinear), box-averaged over 5 x 5 px. Where
   the initial value is right this is sensor noise; where it is wrong (an occlusion filled from the
   wrong side, a mismatch) it is usually large, a cue the left image alone does not give.
-* ``candidates``: (1, 2, H, W) px, two more values a hole may take, from its row's nearest measured
-  neighbours: the *nearer* one (the larger disparity; the scanline fill in ``disparity`` takes the
-  smaller, the background) and their linear interpolation across the hole (a surface the hole lies on).
-  At measured pixels both are the pixel's own value. A network that picks among exact values, instead
-  of regressing one, keeps the edges sharp: the choice, not a blend, is what lowers bad-2.
+* ``candidates``: (1, 2, H, W) px, two more values a hole may take: the *nearer* of its row's nearest
+  measured neighbours (the larger disparity; the scanline fill in ``disparity`` takes the smaller, the
+  background) and the *background surface* fitted to all measured pixels (:func:`surface_candidate`; the
+  linear interpolation across the hole where no surface can be fitted). At measured pixels both are the
+  pixel's own value. A network that picks among exact values, instead of regressing one, keeps the edges
+  sharp: the choice, not a blend, is what lowers bad-2. The surface replaced the interpolation: at the
+  holes of held-out rig pairs an oracle over fill, nearer and interpolation was 13.7 % bad-2 against the
+  fill's 14.0 % (the periphery's holes have wrong row neighbours), with the surface 5.7 %; on Middlebury
+  Motorcycle the surface is right at 79 % of the holes, the fill at 72 %, one of the two at 90 %.
 
 A model asks for a subset by name (its ONNX inputs); :func:`network_inputs` computes the ones asked for.
 
@@ -92,6 +96,29 @@ def row_candidates(disparity_px: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return out
 
 
+SURFACE_STEP_PX = 4  # the surface is fitted on every 4th row and column of the measured pixels (~2 ms at 180x264)
+SURFACE_PLANE_INLIERS = 0.5  # a plane with fewer inliers gives way to a quadratic (Middlebury's 0.27; rig walls 0.6-0.8)
+
+
+def surface_candidate(disparity_px: np.ndarray, valid: np.ndarray) -> np.ndarray | None:
+    """(H, W) float32 px: the dominant background surface of the measured disparity, evaluated everywhere:
+    a RANSAC plane where one explains at least :data:`SURFACE_PLANE_INLIERS` of the measured pixels, else a
+    quadratic (:func:`mirrorstereo.segment.background.fit_background_surface`); None without enough pixels.
+
+    A hole whose row neighbours are wrong (the view's periphery, where the true match lies outside the other
+    view and the matcher's last measured pixels are mismatches) still lies on the background surface.
+    """
+    from mirrorstereo.segment.background import fit_background_surface
+
+    sparse = np.zeros(valid.shape, bool)
+    sparse[::SURFACE_STEP_PX, ::SURFACE_STEP_PX] = True
+    fit = dict(hypotheses=64, samples=1000)
+    surface = fit_background_surface(disparity_px, valid & sparse, order=1, **fit)
+    if surface is not None and surface.inlier_fraction < SURFACE_PLANE_INLIERS:
+        surface = fit_background_surface(disparity_px, valid & sparse, order=2, inlier_px=2.0, **fit) or surface
+    return None if surface is None else surface.evaluate(disparity_px.shape).astype(np.float32)
+
+
 def network_inputs(left_bgr: np.ndarray, right_bgr: np.ndarray, filled: Disparity, measured_valid: np.ndarray,
                    names: Iterable[str] = FEATURES) -> dict[str, np.ndarray]:
     """The refinement's inputs for one rectified pair.
@@ -132,5 +159,9 @@ def network_inputs(left_bgr: np.ndarray, right_bgr: np.ndarray, filled: Disparit
         out["error"] = warp_error(left_bgr, right_bgr, disparity)[None, None]
     if "candidates" in names:
         measured = np.asarray(measured_valid, dtype=bool)
-        out["candidates"] = row_candidates(disparity, measured)[None]
+        candidates = row_candidates(disparity, measured)
+        surface = surface_candidate(disparity, measured)
+        if surface is not None:  # [nearer neighbour, background surface] (the interpolation without one)
+            candidates[1] = np.where(measured, disparity, surface)
+        out["candidates"] = candidates[None]
     return out

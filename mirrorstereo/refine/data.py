@@ -40,8 +40,8 @@ Fill = Literal["scanline", "wls", "none"]
 
 # Bump when make_pair or make_item change what a seed produces: cached shards of older data are ignored.
 # 3: items keep the right view (photometric-error input); 4: rig pairs can be mixed in; 5: the one-pass SGM
-# checks that matches land on the right view's data
-DATA_VERSION = 5
+# checks that matches land on the right view's data; 6: the second candidate is the background surface
+DATA_VERSION = 6
 
 
 class RefineSample(NamedTuple):

@@ -10,7 +10,7 @@ Input format (all float32, the rectified left view is the reference):
 * ``error`` (only with ``error_input``): (B, 1, H, W) in [0, 1], the photometric error of ``disparity``
   (:func:`mirrorstereo.match.refine_input.warp_error`: left view against the right view warped by it).
 * ``candidates`` (only with ``candidates``): (B, 2, H, W) px, a hole's nearer row neighbour and the
-  interpolation across it (:func:`mirrorstereo.match.refine_input.row_candidates`).
+  background surface (:func:`mirrorstereo.match.refine_input.network_inputs`).
 
 The inputs of a network are named by :attr:`RefineNet.input_names`, as its ONNX inputs are.
 
@@ -21,7 +21,7 @@ network average where the input may be right or far off, wrong either way: in 16
 bad-2 rose by 4 points while the EPE fell by 15 %; training the choice with its own loss
 (:func:`~mirrorstereo.refine.loss.keep_loss`) cut the bad-2 rise to 2.4 points at the same EPE.
 With ``candidates`` (the shipped model) the choice has four options instead of two: at a hole, the input
-(the background fill), the nearer neighbour or the interpolation, all exact values; at a measured pixel,
+(the background fill), the nearer neighbour or the background surface, all exact values; at a measured pixel,
 its value or the regressed correction. Trained with :func:`~mirrorstereo.refine.loss.choice_loss`, it
 picks exactly one, so edges stay sharp (an earlier variant that also let holes take the regressed value chose it almost
 everywhere, and on Middlebury holes that value was right less often than the background fill: 69 % vs
@@ -56,7 +56,7 @@ from mirrorstereo.check import ShapeError, ValueRangeError, check_positive, chec
 from mirrorstereo.refine.padding import InputPadder
 
 STRIDE = 8  # three stride-2 stages
-CHOICES = ("input", "nearer", "interpolated", "regressed")  # the values a ``candidates`` network picks from
+CHOICES = ("input", "nearer", "surface", "regressed")  # the values a ``candidates`` network picks from
 MASKED_LOGIT = -1e4  # added to the logit of a value a pixel may not pick (finite: exports and softmax stay NaN-free)
 LOGIT_BOUND = 1e3  # |logit| before the mask is added (trained logits stay within tens)
 # per CHOICES: the mask penalty is _REGRESSED + valid * _MEASURED_SHIFT: a hole may not pick the regressed value,
@@ -103,8 +103,8 @@ class RefineNet(nn.Module):
         error_input: True: an input plane with the photometric error of the initial disparity.
         candidates: True: choose among exact values instead of keep-or-replace: an input with the row
             neighbours' candidates (:func:`mirrorstereo.match.refine_input.row_candidates`) and, per
-            pixel, logits over :data:`CHOICES` (the input, the nearer neighbour, the interpolation, the
-            regressed value); the output is the value with the largest logit (see :meth:`choices`).
+            pixel, logits over :data:`CHOICES` (the input, the nearer neighbour, the background surface,
+            the regressed value); the output is the value with the largest logit (see :meth:`choices`).
         regressed_margin: a measured pixel takes the regressed value only where its logit beats the
             input's by this margin (>= 0; chosen after training on the validation split,
             :func:`mirrorstereo.refine.calibrate.choose_regressed_margin`: the trained choice is
@@ -211,7 +211,7 @@ class RefineNet(nn.Module):
 
         Returns:
             values: (B, 4, H, W) float px, per :data:`CHOICES`: the input ``disparity``, the nearer row
-                neighbour, the interpolation (both from ``candidates``), the regressed value.
+                neighbour, the background surface (both from ``candidates``), the regressed value.
             logits: (B, 4, H, W) float; the output takes the value of the largest. At measured pixels only
                 the input and the regressed value can win, at holes only the three exact values.
         """

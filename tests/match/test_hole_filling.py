@@ -61,3 +61,24 @@ def test_row_candidates_nearer_neighbour_and_interpolation():
     np.testing.assert_allclose(interpolated[0], [3, 3, 5, 7, 9, 11, 11])  # linear across the hole
     assert nearer[1].tolist() == [0] * 7 and interpolated[2].tolist() == [2] * 7  # no / one-sided neighbours
     assert nearer[0, 1] == interpolated[0, 1] == 3  # a measured pixel keeps its own value
+
+
+def test_surface_candidate_is_the_background_plane_or_quadratic():
+    from mirrorstereo.match.refine_input import SURFACE_PLANE_INLIERS, surface_candidate
+
+    v, u = np.mgrid[0:120, 0:160].astype(np.float32)
+    plane = 20 + 0.05 * u - 0.03 * v
+    d = plane.copy()
+    d[30:80, 40:90] += 15  # a nearer object covering a quarter of the view
+    valid = np.ones(d.shape, bool)
+    valid[:, 130:] = False  # the periphery's holes
+    valid[50:60, 20:40] = False
+    surface = surface_candidate(d, valid)
+    np.testing.assert_allclose(surface, plane, atol=0.05)  # the wall, not the object, holes included
+    # a curved background: a plane explains too little of it, the quadratic takes over
+    bowl = (20 + 3e-3 * (u - 80) ** 2 + 2e-3 * (v - 60) ** 2).astype(np.float32)
+    from mirrorstereo.segment.background import fit_background_surface
+
+    assert fit_background_surface(bowl, valid, order=1).inlier_fraction < SURFACE_PLANE_INLIERS
+    np.testing.assert_allclose(surface_candidate(bowl, valid), bowl, atol=0.1)
+    assert surface_candidate(d, np.zeros(d.shape, bool)) is None  # nothing measured: no surface

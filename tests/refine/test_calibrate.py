@@ -30,7 +30,7 @@ class _FixedChoices:
         return self
 
     def choices(self, left):
-        # CHOICES: input, nearer, interpolated, regressed; masked values far below
+        # CHOICES: input, nearer, surface, regressed; masked values far below
         values = torch.tensor([[0.0, 0.0, 0.0, 10.0], [10.0, 10.0, 10.0, 0.0]]).T.reshape(1, 4, 1, 2)
         logits = torch.tensor([[1.0, -1e4, -1e4, 1.3], [1.0, -1e4, -1e4, 1.8]]).T.reshape(1, 4, 1, 2)
         return values, logits

@@ -238,7 +238,7 @@ def test_holes_pick_exact_values_and_measured_pixels_their_own_or_the_regressed(
     hole_choices = set(torch.unique(chosen[valid == 0]).tolist())
     measured_choices = set(torch.unique(chosen[valid == 1]).tolist())
     index = {name: i for i, name in enumerate(CHOICES)}
-    assert hole_choices <= {index["input"], index["nearer"], index["interpolated"]} and len(hole_choices) > 1
+    assert hole_choices <= {index["input"], index["nearer"], index["surface"]} and len(hole_choices) > 1
     assert measured_choices <= {index["input"], index["regressed"]} and len(measured_choices) == 2
     # every value a pixel may not pick is pushed below any allowed one
     assert float(logits.max(dim=1).values.min()) > MASKED_LOGIT / 2

@@ -66,9 +66,23 @@ class BackgroundSurface:
         return _design(un, vn, self.order) @ self.coefficients
 
     def evaluate(self, shape: tuple[int, int]) -> np.ndarray:
-        """(H, W) float32 disparity of the surface at every pixel of a map of ``shape`` (H, W), px."""
-        v, u = np.mgrid[0:shape[0], 0:shape[1]]
-        return self.at(u, v).astype(np.float32)
+        """(H, W) float32 disparity of the surface at every pixel of a map of ``shape`` (H, W), px.
+
+        Separable: each power of v' multiplies a polynomial in u' alone, so the map is a few outer products
+        of 1-D arrays (the edge path evaluates a surface per frame; a per-pixel design matrix took ~1 ms).
+        """
+        w, h = self.size
+        un = (np.arange(shape[1], dtype=np.float64) - w / 2) / w
+        vn = (np.arange(shape[0], dtype=np.float64) - h / 2) / w
+        # the monomials u'^a v'^b in _design's order
+        powers = [(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3)]
+        rows = {}
+        for c, (a, b) in zip(self.coefficients, powers):
+            rows[b] = rows.get(b, 0.0) + c * un ** a
+        out = np.zeros(shape)
+        for b, row in rows.items():
+            out += np.outer(vn ** b, row)
+        return out.astype(np.float32)
 
 
 def fit_background_surface(disparity_px: np.ndarray, valid: np.ndarray, *, order: int = 1,

@@ -68,13 +68,14 @@ def warp_error(left_bgr: np.ndarray, right_bgr: np.ndarray, disparity_px: np.nda
     return cv2.blur(diff, (ERROR_WINDOW_PX, ERROR_WINDOW_PX))
 
 
-def row_candidates(disparity_px: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """The ``candidates`` feature: (2, H, W) float32 px, [nearer neighbour, interpolation] (see the module
-    docstring); 0 on a row without any measured pixel.
+def row_candidates(disparity_px: np.ndarray, valid: np.ndarray, interpolate: bool = True) -> np.ndarray:
+    """(2, H, W) float32 px, [nearer row neighbour, interpolation across the hole]; 0 on a row without any
+    measured pixel (the ``candidates`` feature where no background surface can be fitted).
 
     Args:
         disparity_px: (H, W) float32 px; read where ``valid``.
         valid: (H, W) bool, the measured pixels.
+        interpolate: False: leave the second plane unset (the caller replaces it; saves its arithmetic).
 
     Example:
         >>> d = np.array([[4.0, 0, 0, 10.0, 0]], np.float32)
@@ -90,6 +91,8 @@ def row_candidates(disparity_px: np.ndarray, valid: np.ndarray) -> np.ndarray:
     from_right = np.where(has_right, from_right, from_left)
     out = np.empty((2, height, width), np.float32)
     np.maximum(from_left, from_right, out=out[0])  # the nearer neighbour
+    if not interpolate:
+        return out
     span = np.maximum(right_col - left_col, 1)
     t = np.where(has_left & has_right, (np.arange(width, dtype=np.int32) - left_col) / span, 0.0)
     out[1] = from_left + t * (from_right - from_left)  # float64 arithmetic, rounded once
@@ -159,9 +162,10 @@ def network_inputs(left_bgr: np.ndarray, right_bgr: np.ndarray, filled: Disparit
         out["error"] = warp_error(left_bgr, right_bgr, disparity)[None, None]
     if "candidates" in names:
         measured = np.asarray(measured_valid, dtype=bool)
-        candidates = row_candidates(disparity, measured)
         surface = surface_candidate(disparity, measured)
-        if surface is not None:  # [nearer neighbour, background surface] (the interpolation without one)
+        # [nearer neighbour, background surface]; the interpolation where no surface could be fitted
+        candidates = row_candidates(disparity, measured, interpolate=surface is None)
+        if surface is not None:
             candidates[1] = np.where(measured, disparity, surface)
         out["candidates"] = candidates[None]
     return out

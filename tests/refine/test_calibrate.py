@@ -7,6 +7,7 @@ from mirrorstereo.check import ShapeError
 from mirrorstereo.refine import RefineNet
 from mirrorstereo.refine.calibrate import choose_regressed_margin
 from mirrorstereo.refine.data import RefineSample
+from tests.refine.nets import randomize
 
 
 class _FixedChoices:
@@ -53,10 +54,7 @@ def test_the_margin_between_the_two_logit_gaps_wins():
 
 def test_margin_changes_only_measured_pixels_choices():
     torch.manual_seed(0)
-    net = RefineNet(16.0, (4, 8, 8), (1,), error_input=True, candidates=True)
-    for p in net.parameters():
-        p.data.normal_(0, 0.3)
-    net.eval()
+    net = randomize(RefineNet(16.0, (4, 8, 8), (1,), error_input=True, candidates=True), 0.3)
     inputs = (torch.rand(1, 3, 24, 32), torch.full((1, 1, 24, 32), 3.0), (torch.rand(1, 1, 24, 32) > 0.4).float(),
               torch.rand(1, 1, 24, 32), torch.stack([torch.full((24, 32), 7.0), torch.full((24, 32), 5.0)])[None])
     before = net.choices(*inputs)[1].argmax(1)

@@ -8,6 +8,7 @@ import torch
 from mirrorstereo.check import ShapeError, ValueRangeError
 from mirrorstereo.refine import InputPadder, RefineNet, keep_loss, refine_loss
 from mirrorstereo.refine.net import MASKED_LOGIT
+from tests.refine.nets import randomize
 
 
 def _inputs(batch: int, height: int, width: int, max_disparity_px: float = 32.0, seed: int = 0):
@@ -199,10 +200,7 @@ def test_choice_loss_puts_probability_on_the_right_values():
 
 def test_candidates_network_outputs_exactly_one_of_its_values():
     torch.manual_seed(3)
-    net = RefineNet(32.0, (8, 16, 16), (1,), error_input=True, candidates=True)
-    for p in net.parameters():
-        p.data.normal_(0, 0.3)
-    net.eval()
+    net = randomize(RefineNet(32.0, (8, 16, 16), (1,), error_input=True, candidates=True), 0.3)
     left = torch.rand(2, 3, 29, 41)
     disparity = torch.full((2, 1, 29, 41), 4.0)
     valid = (torch.rand(2, 1, 29, 41) > 0.3).float()
@@ -224,11 +222,9 @@ def test_holes_pick_exact_values_and_measured_pixels_their_own_or_the_regressed(
     from mirrorstereo.refine.net import CHOICES
 
     torch.manual_seed(4)
-    net = RefineNet(32.0, (8, 16, 16), (1,), error_input=True, candidates=True, stem_convs=stem_convs,
-                    head_kernel=head_kernel)
-    for p in net.parameters():
-        p.data.normal_(0, 0.5)  # large random logits: every value is somewhere the favourite
-    net.eval()
+    # large random logits: every value is somewhere the favourite
+    net = randomize(RefineNet(32.0, (8, 16, 16), (1,), error_input=True, candidates=True, stem_convs=stem_convs,
+                              head_kernel=head_kernel), 0.5)
     left, error = torch.rand(1, 3, 40, 48), torch.rand(1, 1, 40, 48)
     disparity = torch.full((1, 1, 40, 48), 4.0)
     valid = (torch.rand(1, 1, 40, 48) > 0.5).float()

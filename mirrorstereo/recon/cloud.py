@@ -186,17 +186,28 @@ def point_cloud(points_mm: np.ndarray, left_bgr: np.ndarray, labels: np.ndarray 
     """
     check_shape(points_mm, ("H", "W", 3), "points_mm")
     check_shape(left_bgr, points_mm.shape, "left_bgr")
-    keep = np.isfinite(points_mm).all(axis=-1)
+    keep = finite_points(points_mm)
     if mask is not None:
         check_shape(mask, points_mm.shape[:2], "mask")
         keep &= mask
     if labels is not None:
         check_shape(labels, points_mm.shape[:2], "labels")
-    # boolean indexing walks the map once per array, in the same row-major order as np.nonzero
+    # a gather by flat index in row-major order (np.take along axis 0 of the (H W, 3) views: boolean
+    # indexing of the (H, W, 3) maps and isfinite(...).all(-1) took 2 of the edge path's 20 ms at 180x264)
     height, width = keep.shape
     index = np.flatnonzero(keep)
     pixel = np.empty((len(index), 2), np.int32)
     np.divmod(index, width, out=(pixel[:, 1], pixel[:, 0]), casting="unsafe")
-    label = None if labels is None else labels[keep].astype(np.int32, copy=False)
-    return PointCloud(points_mm[keep].astype(np.float32, copy=False), left_bgr[keep].astype(np.uint8, copy=False),
-                      pixel, label)
+    label = None if labels is None else np.take(labels.ravel(), index).astype(np.int32, copy=False)
+    points = np.take(np.asarray(points_mm).reshape(-1, 3), index, axis=0).astype(np.float32, copy=False)
+    colors = np.take(np.ascontiguousarray(left_bgr).reshape(-1, 3), index, axis=0).astype(np.uint8, copy=False)
+    return PointCloud(points, colors, pixel, label)
+
+
+def finite_points(points_mm: np.ndarray) -> np.ndarray:
+    """(H, W) bool: where all three coordinates of a (H, W, 3) point map are finite.
+
+    (Three strided isfinite calls; ``np.isfinite(points).all(axis=-1)`` reduces along the short last axis
+    and is 15x slower.)
+    """
+    return np.isfinite(points_mm[..., 0]) & np.isfinite(points_mm[..., 1]) & np.isfinite(points_mm[..., 2])

@@ -51,7 +51,7 @@ import numpy as np
 
 from mirrorstereo.check import ValueRangeError, check_shape
 from mirrorstereo.match.disparity import Disparity
-from mirrorstereo.recon.cloud import DepthModel, depth_from_disparity, points_from_depth
+from mirrorstereo.recon.cloud import DepthModel, depth_from_disparity, finite_points, points_from_depth
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.segment import WatershedConfig, segment_objects, view_data_mask
@@ -217,7 +217,7 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
         return ()
     n = int(ids.max()) + 1
     lab = np.where(labels > 0, labels, 0).astype(np.int64)
-    has_point = np.all(np.isfinite(points_mm), axis=-1)
+    has_point = finite_points(points_mm)
 
     # per-label sums by bincount: one pass over the image for every object at once
     pixels = np.bincount(lab.ravel(), minlength=n)

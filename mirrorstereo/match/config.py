@@ -69,6 +69,10 @@ class SgmConfig:
             by 16 itself).
         mode: ``sgbm`` (5 directions), ``hh`` (full 8 directions, much more memory), ``sgbm_3way``
             (OpenCV's fast 3-direction variant) or ``hh4``.
+        half_pixel_pass: run SGBM a second time on both views shifted a quarter pixel apart in opposite
+            directions and average the two estimates where they agree (see :func:`~mirrorstereo.match.sgm`):
+            SGBM's sub-pixel parabola pulls values toward whole pixels, and the shifted pass's pull is in
+            anti-phase. Removes the stripes a slanted surface shows; one more SGBM pass.
     """
 
     p1: int | None = None
@@ -79,6 +83,7 @@ class SgmConfig:
     speckle_window_size: int = 100
     speckle_range: int = 2
     mode: SgmMode = "sgbm"
+    half_pixel_pass: bool = False
 
     def __post_init__(self) -> None:
         for name in ("p1", "p2"):
@@ -96,6 +101,8 @@ class SgmConfig:
         _require_int(self.speckle_range, "sgm.speckle_range", 0)
         if self.mode not in ("sgbm", "hh", "sgbm_3way", "hh4"):
             raise ValueError(f"sgm.mode: expected one of sgbm, hh, sgbm_3way, hh4, got {self.mode!r}")
+        if not isinstance(self.half_pixel_pass, bool):
+            raise ValueError(f"sgm.half_pixel_pass: expected true or false, got {self.half_pixel_pass!r}")
 
     def penalties(self, window_size_px: int) -> tuple[int, int]:
         """(P1, P2) with the defaults resolved for a block of ``window_size_px`` on 3-channel input."""

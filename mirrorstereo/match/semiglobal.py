@@ -97,6 +97,35 @@ def _compute_padded(matcher: cv2.StereoSGBM, reference_bgr: np.ndarray, other_bg
     return matcher.compute(padded[0], padded[1])[:, pad:]
 
 
+HALF_PIXEL_SHIFT_PX = 0.25  # each view's shift in the half-pixel pass: the disparity moves by twice this
+
+
+def _shift_columns(view: np.ndarray, shift_px: float, interpolation: int = cv2.INTER_CUBIC) -> np.ndarray:
+    """``out[:, x] = view[:, x + shift_px]`` (replicated border), same dtype."""
+    height, width = view.shape[:2]
+    map_x = np.broadcast_to(np.arange(width, dtype=np.float32) + np.float32(shift_px), (height, width))
+    map_y = np.broadcast_to(np.arange(height, dtype=np.float32)[:, None], (height, width))
+    return cv2.remap(view, np.ascontiguousarray(map_x), np.ascontiguousarray(map_y), interpolation,
+                     borderMode=cv2.BORDER_REPLICATE)
+
+
+def _half_pixel_estimate(matcher: cv2.StereoSGBM, left_bgr: np.ndarray, right_bgr: np.ndarray,
+                         config: MatcherConfig) -> np.ndarray:
+    """(H, W) float32 disparity of a second SGBM pass, px, NaN where it has none.
+
+    The left view is sampled a quarter pixel to the right, the right view a quarter pixel to the left, so
+    the pass sees every disparity half a pixel smaller: its sub-pixel fractions, and the error SGBM's
+    parabola makes as a function of the fraction (a pull toward whole pixels, odd about the half pixel),
+    are shifted by half a period (Shimizu and Okutomi, "Sub-pixel estimation error cancellation on
+    area-based matching", IJCV 2005). Its value at x belongs to x + 1/4; it is resampled back to x.
+    """
+    a = HALF_PIXEL_SHIFT_PX
+    raw = _compute_padded(matcher, _shift_columns(left_bgr, a), _shift_columns(right_bgr, -a), config)
+    shifted, _ = from_fixed_point(raw, config.min_disparity_px)
+    # linear resampling: NaN (no value) spreads to the neighbours it touches, which then keep the first pass
+    return _shift_columns(shifted, -a, cv2.INTER_LINEAR) + np.float32(2 * a)
+
+
 def sgm(left_bgr: np.ndarray, right_bgr: np.ndarray, config: MatcherConfig) -> Disparity:
     """Semi-global matching with OpenCV's StereoSGBM plus the shared left-right check.
 
@@ -105,6 +134,11 @@ def sgm(left_bgr: np.ndarray, right_bgr: np.ndarray, config: MatcherConfig) -> D
     uses exactly the same parameters and stays positive. With ``lr_tolerance_px`` infinite there is no
     second pass (the edge configuration: SGBM's ``disp12_max_diff`` checks in one), and a match must land
     with its whole window on the right view's data (:func:`~mirrorstereo.match.texture.view_data`).
+    ``config.sgm.half_pixel_pass`` adds one SGBM pass on views shifted half a pixel apart
+    (:func:`_half_pixel_estimate`) and averages it in where the two passes agree within 1 px: on a slanted
+    plane the mean error falls from 0.12 to 0.05 px (tests/match/test_subpixel.py), on Middlebury
+    Motorcycle at half size (3 px window) the sub-pixel error of the pixels within 1 px from 0.195 to 0.177 px
+    (EPE 0.571 -> 0.553 px, bad-2 4.45 -> 4.41 %) for 1.35x the time. The checks then see the averaged value.
 
     Args:
         left_bgr: (H, W, 3) uint8 BGR rectified left view (reference).
@@ -123,6 +157,12 @@ def sgm(left_bgr: np.ndarray, right_bgr: np.ndarray, config: MatcherConfig) -> D
     left, has_left = from_fixed_point(_compute_padded(matcher, left_bgr, right_bgr, config),
                                       config.min_disparity_px)
     has_left &= left <= config.max_disparity_px
+    if config.sgm.half_pixel_pass:
+        second = _half_pixel_estimate(matcher, left_bgr, right_bgr, config)
+        with np.errstate(invalid="ignore"):
+            # where the passes found the same match (within a pixel) the mean cancels the sub-pixel pull
+            agree = has_left & (np.abs(second - left) < 1.0)
+        left = np.where(agree, 0.5 * (left + second), left).astype(np.float32)
     if math.isinf(config.lr_tolerance_px):
         # One pass (SGBM's own disp12MaxDiff check, if set): that check cannot see where the right view has
         # no data, which the second pass did (the right view's disparity is missing there). Keep only

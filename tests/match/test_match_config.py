@@ -51,6 +51,7 @@ def test_unknown_matcher_name():
     (dict(pre_filter_cap=64), "pre_filter_cap"),
     (dict(uniqueness_ratio=-1), "uniqueness_ratio"),
     (dict(mode="fast"), "mode"),
+    (dict(half_pixel_pass=1), "half_pixel_pass"),
 ])
 def test_sgm_config_validation(kwargs, message):
     with pytest.raises(ValueError, match=message):

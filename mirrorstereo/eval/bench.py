@@ -81,7 +81,9 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
       and without refinement, and each stage.
     * rectify: Kornia (torch grid_sample), ``cv2.remap`` maps, the rectifier as ONNX (onnxruntime).
     * at the rectified size and at ``size``: match, fill, refine in torch (refine.pt), ONNX (static at the
-      rectified size, dynamic at ``size``), INT8 (if the bundle has it).
+      rectified size, dynamic at ``size``), INT8 (if the bundle has it). The ONNX rows time the network on
+      its own, in sessions whose pool threads spin (onnxruntime's default); the pipeline's sessions sleep
+      between runs (:func:`~mirrorstereo.runtime.bundle.onnx_session`).
 
     The edge part runs first, without torch imported, so the first peak resident set is the edge runtime's.
 
@@ -168,10 +170,13 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
             time_call(lambda: match(small_l, small_r, small_matcher), repeats)
     rows[f"match {bundle.matcher.name} {w}x{h} 0..{bundle.matcher.max_disparity_px}"] = \
         time_call(lambda: match(left, right, bundle.matcher), repeats)
+    # the network timed on its own, with onnxruntime's default spinning thread pool (the pipeline's sessions
+    # sleep between runs, which suits the OpenCV work around them but costs the network alone 0.6-2.5 ms)
+    alone = Bundle.load(bundle_dir, threads=threads, spin=True)
     for (pw, ph), (pl, pr, pm, pf) in pairs.items():
-        kinds = ["static" if (pw, ph) == (w, h) else "dynamic"] + (["int8"] if "int8" in bundle.sessions else [])
+        kinds = ["static" if (pw, ph) == (w, h) else "dynamic"] + (["int8"] if "int8" in alone.sessions else [])
         for kind in kinds:
-            refiner = bundle.refiner(kind)
+            refiner = alone.refiner(kind)
             rows[f"refine onnx {kind} {pw}x{ph}"] = time_call(lambda: refiner(pl, pr, pm, pf), repeats)
             # the same split into its two parts: the numpy inputs, then the onnxruntime run alone
             feed = network_inputs(pl, pr, pf, pm.valid, names=refiner.input_names)
@@ -196,7 +201,7 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
         rows[f"rectify kornia torch {fw}x{fh}->{w}x{h}"] = time_call(lambda: rectifier(frame_t), repeats)
     with tempfile.TemporaryDirectory() as tmp:
         path = export_rectifier_onnx(rectifier, Path(tmp) / "rectify.onnx", dynamic_batch=False)
-        sess = onnx_session(path, threads)
+        sess = onnx_session(path, threads, spin=True)  # timed alone, as the network rows
         name = sess.get_inputs()[0].name
         feed = {name: frame_t.numpy()}
         rows[f"rectify onnx {fw}x{fh}->{w}x{h}"] = time_call(lambda: sess.run(None, feed), repeats)

@@ -74,8 +74,14 @@ def file_record(path: str | os.PathLike) -> dict[str, object]:
     return {"bytes": os.path.getsize(path), "sha256": sha256_file(path)}
 
 
-def onnx_session(path: str | os.PathLike, threads: int = 2):
+def onnx_session(path: str | os.PathLike, threads: int = 2, spin: bool = False):
     """An onnxruntime CPU session with ``threads`` intra-op threads (one inter-op thread).
+
+    ``spin``: the pool threads busy-wait between parallel operators and after a run (onnxruntime's own
+    default; the network alone is fastest so). Off, they sleep: in the edge pipeline the work after a run
+    is OpenCV's (SGBM, remap) on the same two cores, which a spinning thread slowed from 5 to 8 ms a frame
+    (frame -> refined disparity 18-20 ms spinning, 17-17.5 ms sleeping; the network itself 0.6 ms slower
+    at 180x264).
 
     Raises:
         InputError: naming the file, if onnxruntime cannot load it (damaged or not ONNX).
@@ -86,6 +92,7 @@ def onnx_session(path: str | os.PathLike, threads: int = 2):
     options.intra_op_num_threads = int(threads)
     options.inter_op_num_threads = 1
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
     options.log_severity_level = 3  # errors only: a failed load is reported by the exception below
     try:
         return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
@@ -162,12 +169,14 @@ class Bundle:
     sessions: Mapping[str, object]
 
     @classmethod
-    def load(cls, root: str | os.PathLike, threads: int = 2) -> Bundle:
+    def load(cls, root: str | os.PathLike, threads: int = 2, spin: bool = False) -> Bundle:
         """Read and check a bundle folder (see the module docstring).
 
         Args:
             root: the folder.
             threads: intra-op threads of each onnxruntime session.
+            spin: whether the sessions' pool threads busy-wait (:func:`onnx_session`): off for a pipeline,
+                on for the network timed alone.
 
         Raises:
             InputError: a missing, damaged or mismatching file (named in the message).
@@ -203,10 +212,10 @@ class Bundle:
         if manifest["fill"] not in FILLS:
             raise ConfigError(f"{manifest_path}: fill: expected one of {list(FILLS)}, got {manifest['fill']!r}")
 
-        sessions = {"static": onnx_session(root / STATIC_FILE, threads),
-                    "dynamic": onnx_session(root / DYNAMIC_FILE, threads)}
+        sessions = {"static": onnx_session(root / STATIC_FILE, threads, spin),
+                    "dynamic": onnx_session(root / DYNAMIC_FILE, threads, spin)}
         if INT8_FILE in files:
-            sessions["int8"] = onnx_session(root / INT8_FILE, threads)
+            sessions["int8"] = onnx_session(root / INT8_FILE, threads, spin)
         for kind, session in sessions.items():
             _check_model(root / _MODEL_FILES[kind], session, None if kind != "static" else rectified_size)
         recorded = manifest["inputs"]

@@ -63,7 +63,8 @@ class Reconstruction:
         background_depth_mm: (h, w) float32 depth of the fitted background surface, mm, or None where none
             could be fitted.
         cloud: every point with a depth, coloured from the left view, with its label.
-        objects: one measurement per object, in label order.
+        objects: one measurement per object, in label order, from the matcher's measured pixels (also when
+            refined: the network's values in an object's holes are no measurement of it).
         depth_model: ``pinhole`` or ``mirror``.
         timings_s: seconds per stage (rectify, match, [fill, refine,] segment, depth, measure), read-only.
         warnings: messages about the result (also issued through :func:`warnings.warn`).
@@ -170,7 +171,8 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
     disparity = Disparity(measured.disparity_px, measured.valid & textured(left, matcher.window_size_px))
     # the watershed's markers come from measured disparities: it was built and measured (IoU 0.95) on the
     # matcher's holes-and-all output, and a dense refined map blurs its "unknown" band (on the default scene
-    # it split 3 objects into 7); the refined disparity gives the depth, the cloud and the measurements
+    # it split 3 objects into 7); the refined disparity gives the depth and the cloud, the measurements stay
+    # on the measured pixels (below)
     classical = disparity
     if refine is not None:
         filled = fill_holes(measured, left, fill)
@@ -204,7 +206,15 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
     measurements: tuple = ()
     if objects:
         P = calib.left.P_rect
-        measurements = measure_objects(points, labels, (P[0, 0], P[1, 1]), background_depth, measure)
+        # objects are measured on the matcher's own pixels, refined or not: at an object's rim the network's
+        # hole values often take the wall behind it, which pulls the centroid back (rendered scenes, seeds
+        # 0-9, the default bundle: distance error median 1.9 %, worst 7.4 %, against 0.5 % and 2.6 % from
+        # the measured pixels); the refined map gives the dense depth and the cloud
+        measured_points = points
+        if refine is not None:
+            measured_points = points_from_depth(
+                depth_from_disparity(classical.disparity_px, classical.valid & data, calib, depth_model, rig), calib)
+        measurements = measure_objects(measured_points, labels, (P[0, 0], P[1, 1]), background_depth, measure)
         lap("measure")
 
     if not np.any(valid):

@@ -10,7 +10,7 @@ from mirrorstereo.match import MatcherConfig
 from mirrorstereo.recon import Reconstruction, max_disparity_px, reconstruct_frame
 from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
 from mirrorstereo.segment import NO_DATA
-from tests.conftest import calibrated
+from tests.conftest import calibrated, calibrated_chain
 
 H, W = 60, 90
 STAGES = {"rectify", "match", "segment", "depth", "measure"}
@@ -99,3 +99,30 @@ def test_rendered_frame_end_to_end():
     for m in result.objects:
         behind = result.background_depth_mm[result.labels == m.label]
         assert m.centroid_mm[2] < np.median(behind) and m.volume_mm3 > 0 and m.area_mm2 > 0
+
+
+def test_refined_objects_are_measured_on_the_measured_pixels():
+    # a refinement that fills every hole with the background's disparity (what the network often does at an
+    # object's rim) densifies the depth map and the cloud but must not move the objects' measurements
+    from mirrorstereo.sim.random_scene import random_object_scene
+    from mirrorstereo.sim.render import RenderOptions, render
+
+    rig, calib, _, _, rectifier = calibrated_chain("default")
+    scene = random_object_scene(4, rig, kinds=("sphere", "box"))
+    frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
+    matcher = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0))
+
+    def to_background(left, right, measured, filled):
+        wall = np.percentile(measured.disparity_px[measured.valid], 5)
+        return np.where(measured.valid, measured.disparity_px, wall).astype(np.float32)
+
+    classical = reconstruct_frame(frame.image, calib, matcher, rectifier, rig)
+    refined = reconstruct_frame(frame.image, calib, matcher, rectifier, rig, refine=to_background)
+    assert refined.refined and len(refined.cloud) > len(classical.cloud)
+    np.testing.assert_array_equal(refined.labels, classical.labels)
+    assert len(refined.objects) == len(classical.objects) == 2
+    for a, b in zip(refined.objects, classical.objects):
+        assert a.distance_mm == b.distance_mm and a.area_mm2 == b.area_mm2 and a.volume_mm3 == b.volume_mm3
+    # the refined map itself did take the wall's value inside the objects
+    holes = (refined.labels > 0) & ~classical.disparity.valid & refined.disparity.valid
+    assert holes.any() and np.nanmedian(refined.depth_mm[holes]) > np.nanmedian(classical.depth_mm[refined.labels > 0])

@@ -137,7 +137,7 @@ def sgm(left_bgr: np.ndarray, right_bgr: np.ndarray, config: MatcherConfig) -> D
     ``config.sgm.half_pixel_pass`` adds one SGBM pass on views shifted half a pixel apart
     (:func:`_half_pixel_estimate`) and averages it in where the two passes agree within 1 px: on a slanted
     plane the mean error falls from 0.12 to 0.05 px (tests/match/test_subpixel.py), on Middlebury
-    Motorcycle at half size (3 px window) the sub-pixel error of the pixels within 1 px from 0.195 to 0.177 px
+    Motorcycle at half size (3 px window, 0..127) the sub-pixel error of the pixels within 1 px 0.195 -> 0.177 px
     (EPE 0.571 -> 0.553 px, bad-2 4.45 -> 4.41 %) for 1.35x the time. The checks then see the averaged value.
 
     Args:

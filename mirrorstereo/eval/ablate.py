@@ -655,15 +655,9 @@ def _torch_variant(path: Path, threads: int) -> RefineVariant:
 
 
 def _onnx_variant(name: str, path: Path, threads: int) -> RefineVariant:
-    import onnxruntime as ort
+    from mirrorstereo.runtime.bundle import onnx_session
 
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads
-    options.inter_op_num_threads = 1
-    try:
-        sess = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-    except Exception as err:  # onnxruntime raises its own untyped errors for a damaged file
-        raise InputError(f"{path}: not a loadable ONNX model ({str(err).splitlines()[0]})") from err
+    sess = onnx_session(path, threads, spin=True)  # InputError naming the file if it does not load
     names = tuple(i.name for i in sess.get_inputs())
     output = sess.get_outputs()[0].name
 

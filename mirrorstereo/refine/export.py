@@ -178,14 +178,11 @@ def export_onnx(net: RefineNet, path: str | os.PathLike, size: tuple[int, int] =
 
 
 def session(path: str | os.PathLike, threads: int = 2):
-    """An onnxruntime CPU session with ``threads`` intra-op threads (one inter-op thread)."""
-    import onnxruntime as ort
+    """An onnxruntime CPU session for a model run on its own: :func:`~mirrorstereo.runtime.bundle.onnx_session`
+    with onnxruntime's default spinning thread pool."""
+    from mirrorstereo.runtime.bundle import onnx_session
 
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads
-    options.inter_op_num_threads = 1
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    return onnx_session(path, threads, spin=True)
 
 
 def run_onnx(sess, *arrays: np.ndarray) -> np.ndarray:

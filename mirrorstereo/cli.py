@@ -310,6 +310,48 @@ def cmd_calib_check(args: argparse.Namespace) -> None:
             print(f"{rig_name:<8} {model:<10} {rms:>16} {rows:>16} {base:>16} {depth:>28}", flush=True)
 
 
+def _seeds(text: str) -> list[int]:
+    """``0-9``, ``3,5,8`` or a mix (``0-4,10``) -> a list of seeds."""
+    seeds = []
+    try:
+        for part in text.split(","):
+            first, _, last = part.partition("-")
+            seeds += list(range(int(first), int(last or first) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seeds such as 0-9 or 3,5,8, got {text!r}") from None
+    if not seeds:
+        raise argparse.ArgumentTypeError(f"no seeds in {text!r}")
+    return seeds
+
+
+def cmd_objects_check(args: argparse.Namespace) -> None:
+    import json
+
+    from tqdm import tqdm
+
+    from mirrorstereo.calib.simulated import simulated_calibration
+    from mirrorstereo.eval.objects import budget_table, objects_matcher, rows_to_json, scene_object_errors
+    from mirrorstereo.io.atomic import atomic_write_text
+    from mirrorstereo.match import SgmConfig
+    from mirrorstereo.rectify import rectification_maps
+    from mirrorstereo.runtime.remap import RemapRectifier
+
+    if args.json:
+        check_writable(args.json)
+    rig = _load_rig(args.rig)
+    sim = simulated_calibration(rig)
+    rectifier = RemapRectifier(*rectification_maps(sim.calib), frame_size=sim.calib.frame_size)
+    matcher = objects_matcher(sim.calib, args.matcher, SgmConfig(half_pixel_pass=args.half_pixel))
+    rows = []
+    for seed in tqdm(args.seeds, desc="scenes", unit="scene", disable=args.no_progress):
+        rows += scene_object_errors(seed, rig, sim.calib, sim.pose, rectifier, matcher)
+    print(f"{len(rows)} objects in {len(args.seeds)} scenes, matcher {args.matcher}"
+          f"{' (half-pixel pass)' if args.half_pixel else ''}: median |error|, objects within 5 %, worst")
+    print(budget_table(rows))
+    if args.json:
+        atomic_write_text(args.json, json.dumps(rows_to_json(rows), indent=1))
+
+
 def cmd_demo(args: argparse.Namespace) -> None:
     from mirrorstereo.config import resolve_config
     from mirrorstereo.eval.demo import run_demo
@@ -456,6 +498,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="folder for the outputs (default: print only)")
     _refine_arguments(p, "refine with the bundle's model")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("objects-check", help="per-object distance, area and volume on rendered random scenes "
+                                             "against the truth, with the error budget")
+    p.add_argument("--rig", default="default")
+    p.add_argument("--seeds", type=_seeds, default=list(range(100, 130)), help="scene seeds, e.g. 0-9 or 3,5 "
+                                                                             "(default 100-129)")
+    p.add_argument("--matcher", choices=["sgm", "sad", "ssd", "graphcut"], default="sgm")
+    p.add_argument("--half-pixel", action="store_true", help="sgm: add the half-pixel pass")
+    p.add_argument("--json", default=None, help="also write every object's errors to this JSON file")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_objects_check)
 
     p = sub.add_parser("calib-check", help="calibrate rendered boards and measure on held-out boards")
     p.add_argument("--rig", nargs="+", default=["default", "planar", "wide"])

@@ -4,6 +4,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from mirrorstereo.cli import main
 from mirrorstereo.io import read_image, write_image
@@ -173,3 +174,25 @@ def test_disparity_command_on_a_generated_pair(tmp_path, capsys):
     code, _, err = run(capsys, "disparity", tmp_path / "left.png", tmp_path / "small.png", "--max-disparity",
                        32, "--out", tmp_path / "e.pfm")
     assert code == 2 and "does not match" in _one_error_line(err)
+
+
+def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsys, monkeypatch):
+    import json
+
+    from mirrorstereo.calib.simulated import SimulatedCalibration
+    from tests.conftest import calibrated_chain
+
+    _, calib, pose, _, _ = calibrated_chain("default")  # the session's calibration, not a second one
+    monkeypatch.setattr("mirrorstereo.calib.simulated.simulated_calibration",
+                        lambda rig: SimulatedCalibration(calib, pose, tmp_path / "unused.yaml"))
+    code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--json", tmp_path / "o.json")
+    assert code == 0, err
+    assert "3 objects in 1 scenes" in out and out.count("| all_true |") == 3
+    rows = json.loads((tmp_path / "o.json").read_text())
+    assert sorted(r["kind"] for r in rows) == ["box", "cylinder", "sphere"]
+    for r in rows:
+        assert max(abs(e) for e in r["budget"]["all_true"].values()) < 1e-4
+        assert abs(r["budget"]["measured"]["distance"]) < 0.05
+    with pytest.raises(SystemExit) as exit_info:  # argparse's own usage error
+        run(capsys, "objects-check", "--seeds", "3-1")
+    assert exit_info.value.code == 2 and "no seeds in '3-1'" in capsys.readouterr().err

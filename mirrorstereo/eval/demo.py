@@ -14,8 +14,13 @@ from mirrorstereo.calib.simulated import SimulatedCalibration, simulated_calibra
 from mirrorstereo.rig.spec import RigSpec
 
 def true_measurements(rig: RigSpec, scene, truth, sim_calib: SimulatedCalibration, maps) -> list:
-    """The same measurements applied to the simulator's truth (a ``RectifiedTruth``: true points and
-    object ids) against the true background behind each object (the scene rendered without them)."""
+    """The same measurements applied to the simulator's resampled truth (a ``RectifiedTruth``: true points
+    and object ids) against the true background behind each object (the scene rendered without them).
+
+    The ablation's rig rows use it (their cells are keyed by configuration). Its points are the nearest raw
+    pixel's, up to half a pixel off each rectified ray, which moves a triangulated area by -7 to +14 %;
+    :func:`mirrorstereo.eval.objects.true_objects` traces the rectified rays instead (the demo, the object
+    figures)."""
     from dataclasses import replace
 
     from mirrorstereo.eval.truth import rectified_truth
@@ -76,7 +81,11 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
     }
     log(f"disparity vs truth{' (refined)' if result.refined else ''}: EPE {figures['epe_px']:.2f} px, bad-2 "
         f"{figures['bad2_valid_pct']:.1f} % (valid pixels), density {figures['density_pct']:.1f} %")
-    true_objects = {o.label: o for o in true_measurements(rig, scene, truth, sim_calib, maps)}
+    from mirrorstereo.eval.objects import true_objects as traced_objects
+
+    # measured against the scene traced along the rectified rays (the objects' points lie on their own
+    # rays, as the estimate's do; resampled truth moves a triangulated area by up to 14 %)
+    *_, true_objects = traced_objects(rig, scene, calib, sim_calib.pose, result.labels >= 0)
     rows = []
     log(f"{'object':>6} {'distance mm':>18} {'area mm2':>20} {'volume mm3':>24}   (measured / truth)")
     for obj in result.objects:

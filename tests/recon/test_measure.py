@@ -204,87 +204,30 @@ def test_measure_handles_no_objects_and_tiny_ones():
 
 # ------------------------------------------------------------------------------------------------
 # Rendered scenes: a sphere, a box and a cylinder 300-800 mm from the mirrors in front of a textured wall,
-# through the default rig, with the calibration made by the calibrate stage (not the simulator's truth).
-#
-# Truth is the same measurement applied to the true surface sampled on the same pixel rays as the
-# estimate: the scene ray-traced along the rectified left view's pinhole rays (the calibrated model,
-# placed in the world by the board pose), so a truth pixel's point lies on its own ray exactly, as the
-# estimate's points do (points_from_depth). The nearest-neighbour truth of rectified_truth puts each
-# pixel's point on a neighbouring raw ray instead, up to half a pixel off; the triangulated area of
-# such a jittered grid moved by -7 to +14 % (median 6 %) against the ray-traced one on development
-# seeds 100-103, more than the error being measured. The volume closes against the true wall (traced
-# alone) behind the object; the estimate's against the background surface the segmentation fitted.
-
-def traced_truth(rig, scene, calib, pose, shape):
-    """Depth (h, w) float64 mm (NaN: nothing hit) and object id (h, w) int along the rectified left view's
-    pinhole rays, ray-traced in the scene (no mirrors: the calibrated model's rays, from the pose)."""
-    from mirrorstereo.sim.raytrace import scene_frame
-    from mirrorstereo.sim.render import trace_scene
-    from mirrorstereo.sim.scene import compile_scene
-
-    R, t = pose  # X_left = R X_world + t
-    P = calib.left.P_rect
-    v, u = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float64)
-    rays = np.stack([(u - P[0, 2]) / P[0, 0], (v - P[1, 2]) / P[1, 1], np.ones_like(u)], -1).reshape(-1, 3)
-    d = rays @ (R.T @ calib.left.R_rect.T).T  # rectified -> world directions
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    o = np.broadcast_to(-R.T @ t, d.shape).copy()
-    primitives = compile_scene(scene, *scene_frame(rig))
-    hit, index = trace_scene(primitives, o, d)
-    ids = np.array([p.object_id for p in primitives] + [-1])[index].reshape(shape)
-    depth = (((o + d * hit[:, None]) @ R.T + t) @ calib.left.R_rect.T)[:, 2].reshape(shape)
-    depth[~np.isfinite(hit.reshape(shape))] = np.nan
-    return depth, ids
-
+# through the default rig, with the calibration made by the calibrate stage (not the simulator's truth),
+# against the truth ray-traced along the rectified view's own rays (mirrorstereo.eval.objects).
 
 def _setup():
     return calibrated_chain("default")
 
 
 def _rendered_errors(seed):
-    """Per true object: (kind, relative errors of the pinhole and the mirror model)."""
-    from dataclasses import replace
-
-    from mirrorstereo.recon import reconstruct_frame
-    from mirrorstereo.segment import match_objects
-    from mirrorstereo.sim.random_scene import random_object_scene
-    from mirrorstereo.sim.render import RenderOptions, render
+    """:class:`~mirrorstereo.eval.objects.ObjectErrors` of scene ``seed``, both depth models."""
+    from mirrorstereo.eval.objects import objects_matcher, scene_object_errors
 
     rig, calib, pose, maps, rectifier = _setup()
-    scene = random_object_scene(seed, rig, kinds=("sphere", "box", "cylinder"))
-    frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
-    matcher = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0))
-    results = {model: reconstruct_frame(frame.image, calib, matcher, rectifier, rig, depth_model=model)
-               for model in ("pinhole", "mirror")}
-    shape = results["pinhole"].labels.shape
-    true_depth, ids = traced_truth(rig, scene, calib, pose, shape)
-    ids = np.where(results["pinhole"].labels >= 0, ids, -1)  # the view's data mask bounds both
-    wall_depth, _ = traced_truth(rig, replace(scene, objects=scene.objects[:1]), calib, pose, shape)
-    P = calib.left.P_rect
-    true_points = points_from_depth(true_depth.astype(np.float32), calib)
-    true = {m.label: m for m in measure_objects(true_points, np.maximum(ids, 0), (P[0, 0], P[1, 1]), wall_depth)}
-    score = match_objects(results["pinhole"].labels, ids)
-    out = []
-    for tid, pid in zip(score.truth_ids, score.assignment):
-        t = true[tid]
-        row = {"kind": scene.objects[tid].kind, "distance_mm": t.distance_mm}
-        for model, result in results.items():
-            m = {o.label: o for o in result.objects}[pid]
-            own = (ids == tid) & np.isfinite(result.depth_mm) & np.isfinite(true_depth)
-            row[model] = {
-                "depth": float(np.median(np.abs(result.depth_mm[own] / true_depth[own] - 1))),
-                "distance": m.distance_mm / t.distance_mm - 1,
-                "area": m.area_mm2 / t.area_mm2 - 1,
-                "volume": m.volume_mm3 / t.volume_mm3 - 1,
-            }
-        out.append(row)
-    return out
+    return scene_object_errors(seed, rig, calib, pose, rectifier, objects_matcher(calib),
+                               depth_models=("pinhole", "mirror"))
 
 
 def test_rendered_objects_depth_distance_area_volume():
     rows = [row for seed in (0, 1) for row in _rendered_errors(seed)]
-    assert sorted(r["kind"] for r in rows) == ["box", "box", "cylinder", "cylinder", "sphere", "sphere"]
-    pinhole = {q: np.abs([r["pinhole"][q] for r in rows]) for q in ("depth", "distance", "area", "volume")}
+    assert sorted(r.kind for r in rows) == ["box", "box", "cylinder", "cylinder", "sphere", "sphere"]
+    pinhole = {q: np.abs([r.errors["pinhole"][q] for r in rows]) for q in ("distance", "area", "volume")}
+    pinhole["depth"] = np.abs([r.depth["pinhole"] for r in rows])
+    for r in rows:  # the error budget's all-true row is the truth through the estimate's own path
+        assert max(abs(e) for e in r.budget["all_true"].values()) < 1e-4, r.budget["all_true"]
+        assert r.budget["measured"] == r.errors["pinhole"]
     # depth: median relative error of each object's pixels within 1 % (the issue's bound); seeds 0-9
     # (30 objects): median 0.27 %, 26 of 30 within 1 %, worst 2.1 % (a cylinder at 900 mm)
     assert pinhole["depth"].max() <= 0.01, pinhole["depth"]
@@ -306,5 +249,5 @@ def test_rendered_objects_depth_distance_area_volume():
     # unfolded distance from the camera is the virtual view's depth + k - s_i = Z + 35 mm; the pinhole
     # model is the one to use
     for r in rows:
-        assert abs(r["mirror"]["depth"]) > 10 * abs(r["pinhole"]["depth"])
-        assert r["mirror"]["distance"] < -0.25  # always too near, by at least a quarter
+        assert r.depth["mirror"] > 10 * r.depth["pinhole"]
+        assert r.errors["mirror"]["distance"] < -0.25  # always too near, by at least a quarter

@@ -596,6 +596,7 @@ COMMANDS: dict[str, list[Command]] = {
         Command("demo", lambda bad, work: _s("demo", "--rig", bad, "--out", work / "out")),
         Command("calib-check", lambda bad, work: _s("calib-check", "--rig", bad, "--model", "standard")),
         Command("bench", lambda bad, work: _s("bench", "sim", "--rig", bad, "--repeats", 1)),
+        Command("objects-check", lambda bad, work: _s("objects-check", "--rig", bad, "--seeds", 0, "--no-progress")),
         # hook: `mirrorstereo ablate --rig` once it exists
     ],
     "scene": [
@@ -616,6 +617,7 @@ COMMANDS: dict[str, list[Command]] = {
         Command("calibrate", lambda bad, work: _s("calibrate", FRAME, "--board", "9x6", "--square-mm", "16",
                                                   "--out", bad)),
         Command("disparity", lambda bad, work: _s("disparity", FRAME, FRAME, "--max-disparity", 16, "--out", bad)),
+        Command("objects-check", lambda bad, work: _s("objects-check", "--seeds", 0, "--no-progress", "--json", bad)),
     ],
     "train_config": [
         Command("train-fit", lambda bad, work: _s("fit", "--config", bad, f"--trainer.default_root_dir={work / 'runs'}",

@@ -1,0 +1,202 @@
+"""Per-object measurements on rendered random scenes against the simulator's truth, and their error budget.
+
+Each seeded scene (:func:`~mirrorstereo.sim.random_scene.random_object_scene`: a sphere, a box and a
+cylinder 300-800 mm from the mirrors before a textured wall) is rendered through the rig, reconstructed
+with the calibration from the calibrate stage, and each object's distance, area and volume is compared
+with the same measurement on the truth: the scene ray-traced along the rectified left view's own rays
+(:func:`~mirrorstereo.sim.truth.traced_rectified_truth`), the volume closed against the true wall.
+
+**The error budget** replaces one measured input of :func:`~mirrorstereo.recon.measure_objects` by its
+truth at a time, so a row says how much of an object's error that input carries:
+
+* ``measured``: the reconstruction as it is;
+* ``true_depth``: the true depth on the pixels the matcher measured (its holes and labels kept);
+* ``true_labels``: the simulator's object ids instead of the watershed's labels;
+* ``true_wall``: the true wall behind the objects instead of the fitted background surface (volume);
+* ``all_true``: all of them and no holes, the true depth carried to points as the estimate's is
+  (``points_from_depth``): every error is ~0 unless the traced rays and the calibrated model disagree (a
+  check of the harness).
+
+``mirrorstereo objects-check --seeds 100-129`` prints the table; the regression test of
+``tests/recon/test_measure.py`` runs the same code on seeds 0 and 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from mirrorstereo.match import MatcherConfig, SgmConfig
+from mirrorstereo.recon import MeasureConfig, max_disparity_px, measure_objects, points_from_depth, reconstruct_frame
+from mirrorstereo.rig.calibration import RigCalibration
+from mirrorstereo.rig.spec import RigSpec
+from mirrorstereo.runtime.remap import RemapRectifier
+from mirrorstereo.segment import match_objects
+from mirrorstereo.sim.random_scene import random_object_scene
+from mirrorstereo.sim.render import RenderOptions, render
+from mirrorstereo.sim.truth import traced_rectified_truth
+
+KINDS = ("sphere", "box", "cylinder")
+QUANTITIES = ("distance", "area", "volume")
+VARIANTS = ("measured", "true_depth", "true_labels", "true_wall", "all_true")
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectErrors:
+    """One true object of a rendered scene: relative errors (estimate / truth - 1).
+
+    Attributes:
+        seed: the scene's seed.
+        kind: ``sphere``, ``box`` or ``cylinder``.
+        distance_mm: true centroid distance, mm.
+        depth: per depth model (``pinhole``, ``mirror``): median |Z / Z_true - 1| over the object's pixels
+            with both depths.
+        errors: per depth model: {quantity: error} for ``distance``, ``area``, ``volume``.
+        budget: per variant of :data:`VARIANTS`: {quantity: error}, on the first depth model.
+    """
+
+    seed: int
+    kind: str
+    distance_mm: float
+    depth: dict[str, float]
+    errors: dict[str, dict[str, float]]
+    budget: dict[str, dict[str, float]] = field(default_factory=dict)
+
+
+NEAR_MM = 400.0  # the disparity range reaches objects this near the left camera
+
+
+def objects_matcher(calib: RigCalibration, name: str = "sgm", sgm: SgmConfig = SgmConfig()) -> MatcherConfig:
+    """The matcher the object figures are measured with: ``name`` over the range down to ``NEAR_MM``."""
+    return MatcherConfig(name, max_disparity_px=max_disparity_px(calib, near_mm=NEAR_MM), sgm=sgm)
+
+
+def _relative(estimate, truth) -> dict[str, float]:
+    return {"distance": estimate.distance_mm / truth.distance_mm - 1, "area": estimate.area_mm2 / truth.area_mm2 - 1,
+            "volume": estimate.volume_mm3 / truth.volume_mm3 - 1}
+
+
+def true_objects(rig: RigSpec, scene, calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray],
+                 data_mask: np.ndarray, measure: MeasureConfig = MeasureConfig()):
+    """The truth of a scene in the rectified left view and the measurements of its objects.
+
+    Args:
+        rig, scene: the physical rig and the scene.
+        calib, pose: the calibration and the left camera's pose in the world.
+        data_mask: (h, w) bool, where the rectified view has data (outside it the ids are -1).
+        measure: the measurement settings (those of the estimate).
+
+    Returns:
+        (truth, ids, wall, objects): the :class:`~mirrorstereo.sim.truth.RectifiedTruth` traced along the
+        rectified rays; (h, w) int32 object ids (-1 outside ``data_mask`` or where nothing is hit, 0 the
+        background); (h, w) float32 depth of the background alone (the wall, the scene without its
+        objects), mm; {id: :class:`~mirrorstereo.recon.ObjectMeasurement`} of every object, its volume
+        closed against that wall.
+    """
+    shape = data_mask.shape
+    truth = traced_rectified_truth(rig, scene, calib, pose, shape)
+    ids = np.where(data_mask, truth.object_id, -1).astype(np.int32)
+    wall = traced_rectified_truth(rig, replace(scene, objects=tuple(o for o in scene.objects if o.background)),
+                                  calib, pose, shape).depth_mm
+    P = calib.left.P_rect
+    objects = {m.label: m for m in measure_objects(truth.points_mm, np.maximum(ids, 0), (P[0, 0], P[1, 1]), wall,
+                                                   measure)}
+    return truth, ids, wall, objects
+
+
+def scene_object_errors(seed: int, rig: RigSpec, calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray],
+                        rectifier: RemapRectifier, matcher: MatcherConfig, *,
+                        depth_models: tuple[str, ...] = ("pinhole",), measure: MeasureConfig = MeasureConfig(),
+                        kinds: tuple[str, ...] = KINDS) -> list[ObjectErrors]:
+    """Render scene ``seed``, reconstruct it, and compare every true object that the watershed found.
+
+    Args:
+        seed: seeds the scene (:func:`~mirrorstereo.sim.random_scene.random_object_scene`, these ``kinds``).
+        rig: the physical rig; calib, pose: its calibration and the left camera's pose in the world
+            (:class:`~mirrorstereo.calib.simulated.SimulatedCalibration`); rectifier: its rectification.
+        matcher: the matcher configuration.
+        depth_models: ``pinhole`` and/or ``mirror``; the budget is computed on the first.
+        measure: measurement settings, the same for the estimate and the truth.
+
+    Returns:
+        One :class:`ObjectErrors` per true object, in the scene's object order.
+    """
+    scene = random_object_scene(seed, rig, kinds=kinds)
+    frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
+    results = {model: reconstruct_frame(frame.image, calib, matcher, rectifier, rig, depth_model=model,
+                                        measure=measure) for model in depth_models}
+    first = results[depth_models[0]]
+    truth, ids, wall, true = true_objects(rig, scene, calib, pose, first.labels >= 0, measure)
+    true_labels = np.maximum(ids, 0)
+    P = calib.left.P_rect
+    focal = (P[0, 0], P[1, 1])
+
+    def by_label(points, labels, background):
+        return {m.label: m for m in measure_objects(points, labels, focal, background, measure)}
+
+    depth = first.depth_mm  # the objects' own depth: no refinement here
+    points = points_from_depth(depth, calib)
+    true_on_measured = points_from_depth(np.where(np.isfinite(depth), truth.depth_mm, np.nan).astype(np.float32),
+                                         calib)
+    background = first.background_depth_mm
+    variants = {  # (measurements, labelled by the truth's ids)
+        "measured": (by_label(points, first.labels, background), False),
+        "true_depth": (by_label(true_on_measured, first.labels, background), False),
+        "true_labels": (by_label(points, true_labels, background), True),
+        "true_wall": (by_label(points, first.labels, wall), False),
+        # the true depth through the estimate's own path (points_from_depth): 0 unless rays disagree
+        "all_true": (by_label(points_from_depth(truth.depth_mm, calib), true_labels, wall), True),
+    }
+    score = match_objects(first.labels, ids)
+    out = []
+    for tid, pid in zip(score.truth_ids, score.assignment):
+        t = true[tid]
+        own = (ids == tid) & np.isfinite(truth.depth_mm)
+        errors, depth_error = {}, {}
+        for model, result in results.items():
+            m = {o.label: o for o in result.objects}[pid]
+            mask = own & np.isfinite(result.depth_mm)
+            depth_error[model] = float(np.median(np.abs(result.depth_mm[mask] / truth.depth_mm[mask] - 1)))
+            errors[model] = _relative(m, t)
+        budget = {name: _relative(found[tid if truth_labelled else pid], t)
+                  for name, (found, truth_labelled) in variants.items()}
+        out.append(ObjectErrors(seed, scene.objects[tid].kind, t.distance_mm, depth_error, errors, budget))
+    return out
+
+
+def summarise(rows: list[ObjectErrors], variant: str = "measured", within: float = 0.05) -> dict:
+    """{quantity: {kind or ``all``: (median |error|, count within ``within``, count, worst |error|)}} of one
+    budget variant."""
+    out = {}
+    for quantity in QUANTITIES:
+        out[quantity] = {}
+        for kind in ("all",) + KINDS:
+            errors = np.abs([r.budget[variant][quantity] for r in rows if kind in ("all", r.kind)])
+            if errors.size:
+                out[quantity][kind] = (float(np.median(errors)), int(np.sum(errors <= within)), int(errors.size),
+                                       float(errors.max()))
+    return out
+
+
+def budget_table(rows: list[ObjectErrors], within: float = 0.05) -> str:
+    """Markdown: per budget variant and quantity, median |error| %, objects within ``within``, worst %."""
+    lines = ["| inputs | quantity | all objects | sphere | box | cylinder |", "| --- | --- | --- | --- | --- | --- |"]
+    for variant in VARIANTS:
+        summary = summarise(rows, variant, within)
+        for quantity in QUANTITIES:
+            cells = []
+            for kind in ("all",) + KINDS:
+                if kind not in summary[quantity]:
+                    cells.append("-")
+                    continue
+                median, inside, count, worst = summary[quantity][kind]
+                cells.append(f"{100 * median:.1f} %, {inside}/{count}, worst {100 * worst:.0f} %")
+            lines.append(f"| {variant} | {quantity} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def rows_to_json(rows: list[ObjectErrors]) -> list[dict]:
+    """Plain dicts of :class:`ObjectErrors` (for ``json.dumps``)."""
+    return [{"seed": r.seed, "kind": r.kind, "distance_mm": r.distance_mm, "depth": r.depth, "errors": r.errors,
+             "budget": r.budget} for r in rows]

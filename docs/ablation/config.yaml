@@ -5,7 +5,7 @@ matchers:
   subpixel: true
   max_frames: null
   sgm: {p1: null, p2: null, disp12_max_diff: -1, pre_filter_cap: 63, uniqueness_ratio: 10,
-    speckle_window_size: 100, speckle_range: 2, mode: sgbm}
+    speckle_window_size: 100, speckle_range: 2, mode: sgbm, half_pixel_pass: false}
   graphcut: {smoothness: truncated_linear, smoothness_weight: 10.0, truncation_px: 4.0,
     data_truncation: 200.0, contrast_threshold: 8.0, iterations: 2, label_step_px: 1}
 - name: ssd
@@ -14,7 +14,7 @@ matchers:
   subpixel: true
   max_frames: null
   sgm: {p1: null, p2: null, disp12_max_diff: -1, pre_filter_cap: 63, uniqueness_ratio: 10,
-    speckle_window_size: 100, speckle_range: 2, mode: sgbm}
+    speckle_window_size: 100, speckle_range: 2, mode: sgbm, half_pixel_pass: false}
   graphcut: {smoothness: truncated_linear, smoothness_weight: 10.0, truncation_px: 4.0,
     data_truncation: 200.0, contrast_threshold: 8.0, iterations: 2, label_step_px: 1}
 - name: sgm
@@ -23,7 +23,7 @@ matchers:
   subpixel: true
   max_frames: null
   sgm: {p1: null, p2: null, disp12_max_diff: 1, pre_filter_cap: 63, uniqueness_ratio: 10,
-    speckle_window_size: 100, speckle_range: 2, mode: sgbm_3way}
+    speckle_window_size: 100, speckle_range: 2, mode: sgbm_3way, half_pixel_pass: false}
   graphcut: {smoothness: truncated_linear, smoothness_weight: 10.0, truncation_px: 4.0,
     data_truncation: 200.0, contrast_threshold: 8.0, iterations: 2, label_step_px: 1}
 - name: graphcut
@@ -32,7 +32,7 @@ matchers:
   subpixel: true
   max_frames: 1
   sgm: {p1: null, p2: null, disp12_max_diff: -1, pre_filter_cap: 63, uniqueness_ratio: 10,
-    speckle_window_size: 100, speckle_range: 2, mode: sgbm}
+    speckle_window_size: 100, speckle_range: 2, mode: sgbm, half_pixel_pass: false}
   graphcut: {smoothness: truncated_linear, smoothness_weight: 10.0, truncation_px: 4.0,
     data_truncation: 200.0, contrast_threshold: 8.0, iterations: 2, label_step_px: 1}
 post: [none, scanline, wls, refine_torch, refine_onnx, refine_int8]

@@ -26,7 +26,8 @@ Their depth and object figures use the full truth.
   trusted or not; calibrated pinhole depth) and ``distance_err_pct``, ``area_err_pct``, ``volume_err_pct``:
   median |relative error| over the true objects of the segmentation's measurement
   (:func:`mirrorstereo.recon.reconstruct_objects`) against the same measurement of the simulator's truth
-  (:func:`mirrorstereo.eval.demo.true_measurements`), ``objects_found`` / ``objects_true``.
+  (:func:`mirrorstereo.eval.objects.true_objects`: the scene traced along the rectified rays),
+  ``objects_found`` / ``objects_true``.
 * ``ms_per_frame``: wall time of the matcher plus the post-processing, ms.
 
 A second table (``depth_models.csv``, rig scenes only) puts the calibrated pinhole depth beside the
@@ -83,7 +84,9 @@ REFINE_FILES = {"refine_torch": "refine.pt", "refine_onnx": "refine_dynamic.onnx
 BUILTIN_DATASETS = ("pairs", "rig", "motorcycle")
 THRESHOLDS_PX = (1.0, 2.0, 3.0)
 # Bump when a figure's definition changes: stored cells of an older definition are then recomputed.
-METRICS_VERSION = 2  # 2: rig scenes from make_rig_pair, disparity on trusted truth
+# 2: rig scenes from make_rig_pair, disparity on trusted truth; 3: objects against the truth traced along
+# the rectified rays (eval.objects.true_objects), not the resampled truth
+METRICS_VERSION = 3
 OCCLUSION_TOLERANCE_PX = 1.0
 
 KEY_COLUMNS = ("dataset", "matcher", "post", "frames")
@@ -532,7 +535,7 @@ def _folder_dataset(settings: FolderData) -> EvalDataset:
 
 def _rig_dataset(settings: RigData, log: Callable[[str], None]) -> EvalDataset:
     from mirrorstereo.calib.simulated import simulated_calibration
-    from mirrorstereo.eval.demo import true_measurements
+    from mirrorstereo.eval.objects import true_objects
     from mirrorstereo.recon import max_disparity_px
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.rig.spec import load_rig, rig_path
@@ -555,8 +558,8 @@ def _rig_dataset(settings: RigData, log: Callable[[str], None]) -> EvalDataset:
                              supersample=settings.supersample)
         data = view_data_mask(pair.left_bgr) & left_valid
         gt = np.where(pair.trusted & data, pair.disparity_px, np.nan).astype(np.float32)
-        # the true objects measured on the full truth, volumes against the wall alone (the scene's background)
-        objects = {m.label: m for m in true_measurements(rig, rig_pair_scene(seed, rig), pair, sim_calib, maps)}
+        # the true objects traced along the rectified rays, volumes against the wall alone (the background)
+        *_, objects = true_objects(rig, rig_pair_scene(seed, rig), calib, sim_calib.pose, data)
         return EvalFrame(f"seed {seed}", pair.left_bgr, pair.right_bgr, gt, pair.occluded,
                          RigTruth(pair, data, objects))
 

@@ -10,32 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mirrorstereo.calib.simulated import SimulatedCalibration, simulated_calibration
+from mirrorstereo.calib.simulated import simulated_calibration
 from mirrorstereo.rig.spec import RigSpec
-
-def true_measurements(rig: RigSpec, scene, truth, sim_calib: SimulatedCalibration, maps) -> list:
-    """The same measurements applied to the simulator's resampled truth (a ``RectifiedTruth``: true points
-    and object ids) against the true background behind each object (the scene rendered without them).
-
-    The ablation's rig rows use it (their cells are keyed by configuration). Its points are the nearest raw
-    pixel's, up to half a pixel off each rectified ray, which moves a triangulated area by -7 to +14 %;
-    :func:`mirrorstereo.eval.objects.true_objects` traces the rectified rays instead (the demo, the object
-    figures)."""
-    from dataclasses import replace
-
-    from mirrorstereo.eval.truth import rectified_truth
-    from mirrorstereo.recon import measure_objects
-    from mirrorstereo.sim.render import render
-
-    calib = sim_calib.calib
-    background_scene = replace(scene, objects=tuple(o for o in scene.objects if o.background))
-    behind = None
-    if background_scene.objects:
-        empty = render(rig, background_scene)
-        behind = rectified_truth(empty.points_mm, empty.object_id, calib, maps[0], sim_calib.pose).depth_mm
-    P = calib.left.P_rect
-    return list(measure_objects(truth.points_mm, truth.object_id.astype(np.int32), (P[0, 0], P[1, 1]), behind))
-
 
 def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: str = "sgm",
              depth_model: str = "pinhole", log=print, bundle=None) -> dict:

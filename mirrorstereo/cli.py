@@ -330,22 +330,27 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     from tqdm import tqdm
 
     from mirrorstereo.calib.simulated import simulated_calibration
+    from mirrorstereo.config import resolve_config
     from mirrorstereo.eval.objects import budget_table, objects_matcher, rows_to_json, scene_object_errors
     from mirrorstereo.io.atomic import atomic_write_text
     from mirrorstereo.match import SgmConfig
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.runtime.remap import RemapRectifier
+    from mirrorstereo.sim.scene import load_scene
 
     if args.json:
         check_writable(args.json)
+    if args.scene:
+        load_scene(resolve_config(args.scene, "scene"))  # a bad scene fails now, not after the calibration
     rig = _load_rig(args.rig)
     sim = simulated_calibration(rig)
     rectifier = RemapRectifier(*rectification_maps(sim.calib), frame_size=sim.calib.frame_size)
     matcher = objects_matcher(sim.calib, args.matcher, SgmConfig(half_pixel_pass=args.half_pixel))
+    scenes = [load_scene(resolve_config(args.scene, "scene"))] if args.scene else args.seeds
     rows = []
-    for seed in tqdm(args.seeds, desc="scenes", unit="scene", disable=args.no_progress):
-        rows += scene_object_errors(seed, rig, sim.calib, sim.pose, rectifier, matcher)
-    print(f"{len(rows)} objects in {len(args.seeds)} scenes, matcher {args.matcher}"
+    for scene in tqdm(scenes, desc="scenes", unit="scene", disable=args.no_progress):
+        rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher)
+    print(f"{len(rows)} objects in {len(scenes)} scenes, matcher {args.matcher}"
           f"{' (half-pixel pass)' if args.half_pixel else ''}: median |error|, objects within 5 %, worst")
     print(budget_table(rows))
     if args.json:
@@ -504,6 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rig", default="default")
     p.add_argument("--seeds", type=_seeds, default=list(range(100, 130)), help="scene seeds, e.g. 0-9 or 3,5 "
                                                                              "(default 100-129)")
+    p.add_argument("--scene", default=None, help="one scene file instead of the seeded random scenes, e.g. "
+                                                 "configs/scene/default.yaml (the demo's)")
     p.add_argument("--matcher", choices=["sgm", "sad", "ssd", "graphcut"], default="sgm")
     p.add_argument("--half-pixel", action="store_true", help="sgm: add the half-pixel pass")
     p.add_argument("--json", default=None, help="also write every object's errors to this JSON file")

@@ -63,7 +63,7 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
     # rays, as the estimate's do; resampled truth moves a triangulated area by up to 14 %)
     *_, true_objects = traced_objects(rig, scene, calib, sim_calib.pose, result.labels >= 0)
     rows = []
-    log(f"{'object':>6} {'distance mm':>18} {'area mm2':>20} {'volume mm3':>24}   (measured / truth)")
+    log(f"{'object':>6} {'distance mm':>26} {'area mm2':>28} {'volume mm3':>32}   (measured / truth, error)")
     for obj in result.objects:
         # the segment's label k is matched to the true object it overlaps most
         ids, counts = np.unique(truth.object_id[result.labels == obj.label], return_counts=True)
@@ -71,10 +71,14 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
         true = true_objects.get(int(ids[keep][np.argmax(counts[keep])])) if keep.any() else None
         rows.append((obj, true))
         if true is None:
-            log(f"{obj.label:>6} {obj.distance_mm:>9.1f} / {'-':>7} {obj.area_mm2:>10.0f} / {'-':>8}")
+            log(f"{obj.label:>6} {f'{obj.distance_mm:.1f} / -':>26} {f'{obj.area_mm2:.0f} / -':>28} "
+                f"{f'{obj.volume_mm3:.0f} / -':>32}")
             continue
-        log(f"{obj.label:>6} {obj.distance_mm:>9.1f} / {true.distance_mm:<7.1f} {obj.area_mm2:>10.0f} / "
-            f"{true.area_mm2:<8.0f} {obj.volume_mm3:>12.0f} / {true.volume_mm3:<10.0f}")
+        def cell(measured: float, truth: float, digits: int) -> str:
+            return f"{measured:.{digits}f} / {truth:.{digits}f} ({100 * (measured / truth - 1):+.1f} %)"
+
+        log(f"{obj.label:>6} {cell(obj.distance_mm, true.distance_mm, 1):>26} {cell(obj.area_mm2, true.area_mm2, 0):>28} "
+            f"{cell(obj.volume_mm3, true.volume_mm3, 0):>32}")
     figures["objects"] = [{"label": o.label, "distance_mm": o.distance_mm, "area_mm2": o.area_mm2,
                            "volume_mm3": o.volume_mm3,
                            "true": None if t is None else {"distance_mm": t.distance_mm, "area_mm2": t.area_mm2,

@@ -32,9 +32,10 @@ from mirrorstereo.recon import MeasureConfig, max_disparity_px, measure_objects,
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.runtime.remap import RemapRectifier
-from mirrorstereo.segment import match_objects
+from mirrorstereo.segment import WatershedConfig, match_objects
 from mirrorstereo.sim.random_scene import random_object_scene
 from mirrorstereo.sim.render import RenderOptions, render
+from mirrorstereo.sim.scene import SceneSpec
 from mirrorstereo.sim.truth import traced_rectified_truth
 
 KINDS = ("sphere", "box", "cylinder")
@@ -105,27 +106,33 @@ def true_objects(rig: RigSpec, scene, calib: RigCalibration, pose: tuple[np.ndar
     return truth, ids, wall, objects
 
 
-def scene_object_errors(seed: int, rig: RigSpec, calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray],
+def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray],
                         rectifier: RemapRectifier, matcher: MatcherConfig, *,
                         depth_models: tuple[str, ...] = ("pinhole",), measure: MeasureConfig = MeasureConfig(),
+                        segmentation: WatershedConfig = WatershedConfig(),
                         kinds: tuple[str, ...] = KINDS) -> list[ObjectErrors]:
-    """Render scene ``seed``, reconstruct it, and compare every true object that the watershed found.
+    """Render a scene, reconstruct it, and compare every true object that the watershed found.
 
     Args:
-        seed: seeds the scene (:func:`~mirrorstereo.sim.random_scene.random_object_scene`, these ``kinds``).
+        seed: seeds the scene (:func:`~mirrorstereo.sim.random_scene.random_object_scene`, these ``kinds``),
+            or the scene itself (its rows get seed -1).
         rig: the physical rig; calib, pose: its calibration and the left camera's pose in the world
             (:class:`~mirrorstereo.calib.simulated.SimulatedCalibration`); rectifier: its rectification.
         matcher: the matcher configuration.
         depth_models: ``pinhole`` and/or ``mirror``; the budget is computed on the first.
         measure: measurement settings, the same for the estimate and the truth.
+        segmentation: watershed settings.
 
     Returns:
         One :class:`ObjectErrors` per true object, in the scene's object order.
     """
-    scene = random_object_scene(seed, rig, kinds=kinds)
+    if isinstance(seed, SceneSpec):
+        scene, seed = seed, -1
+    else:
+        scene = random_object_scene(seed, rig, kinds=kinds)
     frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
     results = {model: reconstruct_frame(frame.image, calib, matcher, rectifier, rig, depth_model=model,
-                                        measure=measure) for model in depth_models}
+                                        segmentation=segmentation, measure=measure) for model in depth_models}
     first = results[depth_models[0]]
     truth, ids, wall, true = true_objects(rig, scene, calib, pose, first.labels >= 0, measure)
     true_labels = np.maximum(ids, 0)

@@ -602,6 +602,7 @@ COMMANDS: dict[str, list[Command]] = {
     "scene": [
         Command("render", lambda bad, work: _s("render", "--scene", bad, "--out", work / "out")),
         Command("demo", lambda bad, work: _s("demo", "--scene", bad, "--out", work / "out")),
+        Command("objects-check", lambda bad, work: _s("objects-check", "--scene", bad, "--no-progress")),
     ],
     "out_dir": [
         Command("render", lambda bad, work: _s("render", "--out", bad)),

@@ -343,7 +343,12 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     if args.scene:
         load_scene(resolve_config(args.scene, "scene"))  # a bad scene fails now, not after the calibration
     rig = _load_rig(args.rig)
-    sim = simulated_calibration(rig)
+    if args.board_depth is not None and not 0 < args.board_depth[0] < args.board_depth[1]:
+        raise InputError(f"--board-depth: expected 0 < NEAR < FAR mm, got {args.board_depth[0]:g} {args.board_depth[1]:g}")
+    try:
+        sim = simulated_calibration(rig, boards=args.boards, depth_range_mm=args.board_depth)
+    except ValueError as err:  # no board poses both views see at those depths
+        raise InputError(str(err)) from None
     rectifier = RemapRectifier(*rectification_maps(sim.calib), frame_size=sim.calib.frame_size)
     matcher = objects_matcher(sim.calib, args.matcher, SgmConfig(half_pixel_pass=args.half_pixel))
     scenes = [load_scene(resolve_config(args.scene, "scene"))] if args.scene else args.seeds
@@ -513,6 +518,10 @@ def build_parser() -> argparse.ArgumentParser:
                                                  "configs/scene/default.yaml (the demo's)")
     p.add_argument("--matcher", choices=["sgm", "sad", "ssd", "graphcut"], default="sgm")
     p.add_argument("--half-pixel", action="store_true", help="sgm: add the half-pixel pass")
+    p.add_argument("--boards", type=_positive_int, default=20, help="calibration boards (default 20, as the demo)")
+    p.add_argument("--board-depth", type=float, nargs=2, metavar=("NEAR", "FAR"), default=None,
+                   help="calibration boards' distances from the mirrors' edge, mm (default: the rig's working "
+                        "range)")
     p.add_argument("--json", default=None, help="also write every object's errors to this JSON file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_objects_check)

@@ -184,7 +184,7 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
 
     _, calib, pose, _, _ = calibrated_chain("default")  # the session's calibration, not a second one
     monkeypatch.setattr("mirrorstereo.calib.simulated.simulated_calibration",
-                        lambda rig: SimulatedCalibration(calib, pose, tmp_path / "unused.yaml"))
+                        lambda rig, **_: SimulatedCalibration(calib, pose, tmp_path / "unused.yaml"))
     code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--json", tmp_path / "o.json")
     assert code == 0, err
     assert "3 objects in 1 scenes" in out and out.count("| all_true |") == 3

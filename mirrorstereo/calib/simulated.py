@@ -48,16 +48,25 @@ class SimulatedCalibration:
 
 
 def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 20, seed: int = 1,
-                          refresh: bool = False, log=print) -> SimulatedCalibration:
-    """Calibrate ``rig`` from ``boards`` rendered boards, or load the cached result of the same inputs."""
+                          refresh: bool = False, log=print,
+                          depth_range_mm: tuple[float, float] | None = None) -> SimulatedCalibration:
+    """Calibrate ``rig`` from ``boards`` rendered boards, or load the cached result of the same inputs.
+
+    ``depth_range_mm``: (near, far) board distances from the mirrors' edge, mm; None: the rig's working
+    range. Which boards calibrate (their count, seed and depths) moves the per-object figures more than
+    most measurement changes do: ``mirrorstereo objects-check --boards N --board-depth NEAR FAR`` measures it.
+    """
     from mirrorstereo.calib import CalibrationOptions, calibrate_frames
     from mirrorstereo.calib.accuracy import left_camera_pose
     from mirrorstereo.sim.board import BoardSpec, render_boards
 
     model = model or CALIBRATION_MODEL.get(rig.name, "standard")
     board = BoardSpec()
-    key = json.dumps({"rig": to_mapping(rig), "model": model, "boards": boards, "seed": seed,
-                      "board": to_mapping(board), "version": __version__}, sort_keys=True)
+    inputs = {"rig": to_mapping(rig), "model": model, "boards": boards, "seed": seed, "board": to_mapping(board),
+              "version": __version__}
+    if depth_range_mm is not None:  # absent from the key by default: earlier caches stay valid
+        inputs["depth_range_mm"] = [float(v) for v in depth_range_mm]
+    key = json.dumps(inputs, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:12]
     path = cache_dir() / f"{rig.name}-{model}-{digest}.yaml"
     pose_path = path.with_suffix(".pose.yaml")
@@ -67,7 +76,7 @@ def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 
         return SimulatedCalibration(load_calibration(path), (np.asarray(pose["R"]), np.asarray(pose["t"])), path)
     t0 = time.perf_counter()
     log(f"calibration: rendering {boards} boards through rig {rig.name!r} (first run only)")
-    frames = render_boards(rig, board, boards, seed=seed)
+    frames = render_boards(rig, board, boards, seed=seed, depth_range_mm=depth_range_mm)
     options = CalibrationOptions(board_corners=board.corners, square_mm=board.square_mm, model=model)
     calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=rig.name)
     pose = left_camera_pose(calib, [f.image for f, _ in frames], [c for _, c in frames], board.corners,

@@ -108,12 +108,16 @@ def board_world_corners(rig: RigSpec, pose: PrimitiveSpec) -> np.ndarray:
 
 
 def render_boards(rig: RigSpec, board: BoardSpec, count: int, seed: int,
-                  options: RenderOptions = RenderOptions(supersample=4, noise_sigma=1.0)) -> list[tuple[Frame, np.ndarray]]:
-    """Render ``count`` board frames; returns (frame, true world corners (N, 3) mm) pairs."""
+                  options: RenderOptions = RenderOptions(supersample=4, noise_sigma=1.0),
+                  depth_range_mm: tuple[float, float] | None = None) -> list[tuple[Frame, np.ndarray]]:
+    """Render ``count`` board frames; returns (frame, true world corners (N, 3) mm) pairs.
+
+    ``depth_range_mm``: (near, far) board distances from the mirrors' edge, mm; None: the rig's working
+    range (:func:`random_board_poses`)."""
     from tqdm import tqdm
 
     out = []
-    poses = random_board_poses(rig, board, count, seed)
+    poses = random_board_poses(rig, board, count, seed, depth_range_mm=depth_range_mm)
     for i, pose in enumerate(tqdm(poses, desc=f"rendering boards ({rig.name})", unit="frame", leave=False)):
         opts = RenderOptions(supersample=options.supersample, noise_sigma=options.noise_sigma,
                              blur_sigma_px=options.blur_sigma_px, vignetting=options.vignetting,

@@ -346,7 +346,7 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     if args.board_depth is not None and not 0 < args.board_depth[0] < args.board_depth[1]:
         raise InputError(f"--board-depth: expected 0 < NEAR < FAR mm, got {args.board_depth[0]:g} {args.board_depth[1]:g}")
     try:
-        sim = simulated_calibration(rig, boards=args.boards, depth_range_mm=args.board_depth)
+        sim = simulated_calibration(rig, boards=args.boards, seed=args.board_seed, depth_range_mm=args.board_depth)
     except ValueError as err:  # no board poses both views see at those depths
         raise InputError(str(err)) from None
     rectifier = RemapRectifier(*rectification_maps(sim.calib), frame_size=sim.calib.frame_size)
@@ -519,6 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--matcher", choices=["sgm", "sad", "ssd", "graphcut"], default="sgm")
     p.add_argument("--half-pixel", action="store_true", help="sgm: add the half-pixel pass")
     p.add_argument("--boards", type=_positive_int, default=20, help="calibration boards (default 20, as the demo)")
+    p.add_argument("--board-seed", type=int, default=1, help="seed of the calibration boards' poses (default 1)")
     p.add_argument("--board-depth", type=float, nargs=2, metavar=("NEAR", "FAR"), default=None,
                    help="calibration boards' distances from the mirrors' edge, mm (default: the rig's working "
                         "range)")

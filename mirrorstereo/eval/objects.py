@@ -23,7 +23,7 @@ truth at a time, so a row says how much of an object's error that input carries:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -62,7 +62,7 @@ class ObjectErrors:
     distance_mm: float
     depth: dict[str, float]
     errors: dict[str, dict[str, float]]
-    budget: dict[str, dict[str, float]] = field(default_factory=dict)
+    budget: dict[str, dict[str, float]]
 
 
 NEAR_MM = 400.0  # the disparity range reaches objects this near the left camera
@@ -205,5 +205,4 @@ def budget_table(rows: list[ObjectErrors], within: float = 0.05) -> str:
 
 def rows_to_json(rows: list[ObjectErrors]) -> list[dict]:
     """Plain dicts of :class:`ObjectErrors` (for ``json.dumps``)."""
-    return [{"seed": r.seed, "kind": r.kind, "distance_mm": r.distance_mm, "depth": r.depth, "errors": r.errors,
-             "budget": r.budget} for r in rows]
+    return [asdict(r) for r in rows]

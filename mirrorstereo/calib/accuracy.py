@@ -5,7 +5,8 @@
 * :func:`rectified_row_error`: vertical offset between the two views' rectified corners (px).
 * :func:`left_camera_pose` and :func:`depth_error_by_field`: with the simulator's true corner positions,
   the depth error of triangulated board corners (points on rendered planes) binned from the centre of the
-  rectified view to its periphery: where the pinhole-plus-distortion model of a convex mirror view fails.
+  rectified view to its periphery: where the pinhole-plus-distortion model of a convex mirror view fails;
+  :func:`depth_error_by_distance`: the same by depth, signed (how it drifts beyond the boards' depths).
 """
 
 from __future__ import annotations
@@ -106,26 +107,32 @@ class FieldError:
     counts: np.ndarray
 
 
-def depth_error_by_field(calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray], frames: list[np.ndarray],
-                         world_corners: list[np.ndarray], corners: tuple[int, int],
-                         bands: int = 3) -> FieldError:
-    """Triangulate held-out board corners from both rectified views and compare depth with the truth."""
+def _triangulated_depths(calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray], frames: list[np.ndarray],
+                         world_corners: list[np.ndarray], corners: tuple[int, int]):
+    """(z_est, z_true, rectified left px (N, 2)) of every board corner both views detect, mm: triangulated
+    from both rectified views, and the simulator's truth in the rectified left frame."""
     R_wl, t_wl = pose
-    errors, radii = [], []
-    w, h = calib.rectified_size
-    half_diagonal = 0.5 * np.hypot(w, h)
+    estimated, true, pixels = [], [], []
     for index, left, right in detect_pairs(calib, frames, corners):
         pl, pr = rectify_points(calib.left, left), rectify_points(calib.right, right)
         disparity = pl[:, 0] - pr[:, 0]
         homogeneous = np.concatenate([pl, disparity[:, None], np.ones((len(pl), 1))], axis=1) @ calib.Q.T
-        z_est = homogeneous[:, 2] / homogeneous[:, 3]
-        truth_rect = (world_corners[index] @ R_wl.T + t_wl) @ calib.left.R_rect.T
-        z_true = truth_rect[:, 2]
-        errors.append(np.abs(z_est - z_true) / z_true)
-        radii.append(np.hypot(pl[:, 0] - w / 2, pl[:, 1] - h / 2) / half_diagonal)
-    if not errors:
+        estimated.append(homogeneous[:, 2] / homogeneous[:, 3])
+        true.append(((world_corners[index] @ R_wl.T + t_wl) @ calib.left.R_rect.T)[:, 2])
+        pixels.append(pl)
+    if not estimated:
         raise CalibrationError("no held-out frame shows the board in both views")
-    err, rad = np.concatenate(errors), np.concatenate(radii)
+    return np.concatenate(estimated), np.concatenate(true), np.concatenate(pixels)
+
+
+def depth_error_by_field(calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray], frames: list[np.ndarray],
+                         world_corners: list[np.ndarray], corners: tuple[int, int],
+                         bands: int = 3) -> FieldError:
+    """Triangulate held-out board corners from both rectified views and compare depth with the truth."""
+    z_est, z_true, pl = _triangulated_depths(calib, pose, frames, world_corners, corners)
+    w, h = calib.rectified_size
+    err = np.abs(z_est - z_true) / z_true
+    rad = np.hypot(pl[:, 0] - w / 2, pl[:, 1] - h / 2) / (0.5 * np.hypot(w, h))
     edges = np.quantile(rad, np.linspace(0, 1, bands + 1))
     band = np.clip(np.searchsorted(edges, rad, side="right") - 1, 0, bands - 1)
     medians = np.array([100 * np.median(err[band == b]) if np.any(band == b) else np.nan for b in range(bands)])
@@ -133,13 +140,39 @@ def depth_error_by_field(calib: RigCalibration, pose: tuple[np.ndarray, np.ndarr
     return FieldError(edges, medians, counts)
 
 
+def depth_error_by_distance(calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray], frames: list[np.ndarray],
+                            world_corners: list[np.ndarray], corners: tuple[int, int],
+                            bands: int = 3) -> list[tuple[float, float, float, float, float]]:
+    """Signed depth error of triangulated held-out corners in equal-count bands of true depth.
+
+    The pinhole-plus-distortion model of a convex mirror view holds best at the depths its boards were
+    at; held-out boards beyond them (``render_boards(depth_range_mm=...)``) show how it drifts.
+
+    Returns:
+        Per band, near to far: (min depth mm, max depth mm, median, 10th and 90th percentile of
+        Z_est / Z_true - 1 in percent).
+    """
+    z_est, z_true, _ = _triangulated_depths(calib, pose, frames, world_corners, corners)
+    error = 100 * (z_est / z_true - 1)
+    out = []
+    for part in np.array_split(np.argsort(z_true), bands):
+        e = error[part]
+        out.append((float(z_true[part].min()), float(z_true[part].max()), float(np.median(e)),
+                    float(np.percentile(e, 10)), float(np.percentile(e, 90))))
+    return out
+
+
 def evaluate_rig(rig, model: str = "standard", train: int = 20, held_out: int = 8, seed: int = 1,
-                 fix_intrinsics: bool = False) -> dict:
+                 fix_intrinsics: bool = False, held_out_depth_mm: tuple[float, float] | None = None) -> dict:
     """Calibrate a rig from rendered boards and measure the result on held-out boards (simulation only).
 
+    ``held_out_depth_mm``: (near, far) distances of the held-out boards from the mirrors' edge, mm; None:
+    the rig's working range, where the training boards are.
+
     Returns a flat dict of figures: training and held-out RMS per view (px), median and max rectified
-    row error (px), calibrated and paraxial baselines (mm), and median relative depth error of board
-    corners in three bands from the centre of the rectified view to its periphery (percent).
+    row error (px), calibrated and paraxial baselines (mm), median relative depth error of board
+    corners in three bands from the centre of the rectified view to its periphery (percent), and the
+    signed depth error in three bands of depth (:func:`depth_error_by_distance`).
     """
     from mirrorstereo.calib.calibrate import CalibrationOptions, calibrate_frames
     from mirrorstereo.rig.virtual import baseline_mm
@@ -147,7 +180,7 @@ def evaluate_rig(rig, model: str = "standard", train: int = 20, held_out: int = 
 
     board = BoardSpec()
     frames = render_boards(rig, board, train, seed=seed)
-    held = render_boards(rig, board, held_out, seed=seed + 1000)
+    held = render_boards(rig, board, held_out, seed=seed + 1000, depth_range_mm=held_out_depth_mm)
     options = CalibrationOptions(board_corners=board.corners, square_mm=board.square_mm, model=model,
                                  fix_intrinsics=fix_intrinsics)
     calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=rig.name)
@@ -157,11 +190,13 @@ def evaluate_rig(rig, model: str = "standard", train: int = 20, held_out: int = 
     pose = left_camera_pose(calib, [f.image for f, _ in frames], [c for _, c in frames], board.corners,
                             board.square_mm)
     field = depth_error_by_field(calib, pose, held_images, [c for _, c in held], board.corners)
+    by_depth = depth_error_by_distance(calib, pose, held_images, [c for _, c in held], board.corners)
     return {
         "rig": rig.name, "model": model, "frames_used": len(report.used), "train_rms_px": report.rms_px,
         "heldout_rms_px": heldout, "row_error_median_px": float(np.median(rows)),
         "row_error_max_px": float(np.max(rows)), "baseline_mm": calib.baseline_mm,
         "paraxial_baseline_mm": baseline_mm(rig),
         "depth_error_pct_centre_mid_periphery": tuple(float(v) for v in field.median_rel_error_pct),
+        "signed_depth_error_pct_by_distance": by_depth,
         "rectified_size": calib.rectified_size, "disparity_offset_px": calib.disparity_offset_px,
     }

@@ -6,6 +6,7 @@ import pytest
 
 from mirrorstereo.calib import CalibrationOptions, calibrate_frames
 from mirrorstereo.calib.accuracy import (
+    depth_error_by_distance,
     depth_error_by_field,
     detect_pairs,
     heldout_reprojection,
@@ -69,6 +70,11 @@ def test_depth_error_of_board_planes_is_small_across_the_field():
     field = depth_error_by_field(calib, pose, images(held), [c for _, c in held], BOARD.corners)
     # a large-radius convex mirror is nearly a single-viewpoint camera: sub-percent depth error everywhere
     assert np.all(field.median_rel_error_pct < 1.0), field
+    # by depth: equal-count bands, near to far, each holding its corners' signed error within its spread
+    bands = depth_error_by_distance(calib, pose, images(held), [c for _, c in held], BOARD.corners)
+    assert len(bands) == 3 and all(a[1] <= b[0] for a, b in zip(bands, bands[1:]))
+    for near, far, median, p10, p90 in bands:
+        assert near < far and p10 <= median <= p90 and abs(median) < 1.0
 
 
 def test_corner_order_is_fixed_by_the_black_origin_square():

@@ -295,15 +295,25 @@ def cmd_stream(args: argparse.Namespace) -> None:
         print(f"wrote {len(times)} reconstructions and stream.json to {out}")
 
 
+def _check_depth_range(depth_range_mm: list[float] | None, flag: str) -> None:
+    if depth_range_mm is not None and not 0 < depth_range_mm[0] < depth_range_mm[1]:
+        raise InputError(f"{flag}: expected 0 < NEAR < FAR mm, got {depth_range_mm[0]:g} {depth_range_mm[1]:g}")
+
+
 def cmd_calib_check(args: argparse.Namespace) -> None:
     from mirrorstereo.calib.accuracy import evaluate_rig
+
+    _check_depth_range(args.held_out_depth, "--held-out-depth")
 
     print(f"{'rig':<8} {'model':<10} {'held-out RMS px':>16} {'rows px med/max':>16} {'B mm (paraxial)':>16} "
           f"{'depth err % centre/mid/edge':>28}")
     for rig_name in args.rig:
         for model in args.model:
-            r = evaluate_rig(_load_rig(rig_name), model, train=args.train, held_out=args.held_out,
-                             held_out_depth_mm=args.held_out_depth)
+            try:
+                r = evaluate_rig(_load_rig(rig_name), model, train=args.train, held_out=args.held_out,
+                                 held_out_depth_mm=args.held_out_depth)
+            except ValueError as err:  # no board poses both views see at those depths
+                raise InputError(str(err)) from None
             rms = "/".join(f"{v:.3f}" for v in r["heldout_rms_px"])
             rows = f"{r['row_error_median_px']:.3f}/{r['row_error_max_px']:.2f}"
             base = f"{r['baseline_mm']:.2f} ({r['paraxial_baseline_mm']:.2f})"
@@ -348,8 +358,7 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     if args.scene:
         load_scene(resolve_config(args.scene, "scene"))  # a bad scene fails now, not after the calibration
     rig = _load_rig(args.rig)
-    if args.board_depth is not None and not 0 < args.board_depth[0] < args.board_depth[1]:
-        raise InputError(f"--board-depth: expected 0 < NEAR < FAR mm, got {args.board_depth[0]:g} {args.board_depth[1]:g}")
+    _check_depth_range(args.board_depth, "--board-depth")
     try:
         sim = simulated_calibration(rig, boards=args.boards, seed=args.board_seed, depth_range_mm=args.board_depth)
     except ValueError as err:  # no board poses both views see at those depths

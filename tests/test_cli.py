@@ -196,3 +196,10 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     with pytest.raises(SystemExit) as exit_info:  # argparse's own usage error
         run(capsys, "objects-check", "--seeds", "3-1")
     assert exit_info.value.code == 2 and "no seeds in '3-1'" in capsys.readouterr().err
+
+
+def test_board_depth_ranges_are_checked_before_any_rendering(capsys):
+    for argv in (("objects-check", "--seeds", "0", "--board-depth", "900", "300"),
+                 ("calib-check", "--rig", "default", "--model", "standard", "--held-out-depth", "0", "800")):
+        code, out, err = run(capsys, *argv)
+        assert code == 2 and "expected 0 < NEAR < FAR mm" in _one_error_line(err) and not out

@@ -309,11 +309,8 @@ def cmd_calib_check(args: argparse.Namespace) -> None:
           f"{'depth err % centre/mid/edge':>28}")
     for rig_name in args.rig:
         for model in args.model:
-            try:
-                r = evaluate_rig(_load_rig(rig_name), model, train=args.train, held_out=args.held_out,
-                                 held_out_depth_mm=args.held_out_depth)
-            except ValueError as err:  # no board poses both views see at those depths
-                raise InputError(str(err)) from None
+            r = evaluate_rig(_load_rig(rig_name), model, train=args.train, held_out=args.held_out,
+                             held_out_depth_mm=args.held_out_depth)
             rms = "/".join(f"{v:.3f}" for v in r["heldout_rms_px"])
             rows = f"{r['row_error_median_px']:.3f}/{r['row_error_max_px']:.2f}"
             base = f"{r['baseline_mm']:.2f} ({r['paraxial_baseline_mm']:.2f})"
@@ -355,17 +352,13 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
 
     if args.json:
         check_writable(args.json)
-    if args.scene:
-        load_scene(resolve_config(args.scene, "scene"))  # a bad scene fails now, not after the calibration
-    rig = _load_rig(args.rig)
+    # a bad scene or range fails now, not after the calibration
+    scenes = [load_scene(resolve_config(args.scene, "scene"))] if args.scene else args.seeds
     _check_depth_range(args.board_depth, "--board-depth")
-    try:
-        sim = simulated_calibration(rig, boards=args.boards, seed=args.board_seed, depth_range_mm=args.board_depth)
-    except ValueError as err:  # no board poses both views see at those depths
-        raise InputError(str(err)) from None
+    rig = _load_rig(args.rig)
+    sim = simulated_calibration(rig, boards=args.boards, seed=args.board_seed, depth_range_mm=args.board_depth)
     rectifier = RemapRectifier(*rectification_maps(sim.calib), frame_size=sim.calib.frame_size)
     matcher = objects_matcher(sim.calib, args.matcher, SgmConfig(half_pixel_pass=args.half_pixel))
-    scenes = [load_scene(resolve_config(args.scene, "scene"))] if args.scene else args.seeds
     rows = []
     for scene in tqdm(scenes, desc="scenes", unit="scene", disable=args.no_progress):
         rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mirrorstereo.check import ValueRangeError
 from mirrorstereo.rig.optics import project_points
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.rig.virtual import virtual_cameras
@@ -89,7 +90,7 @@ def random_board_poses(rig: RigSpec, board: BoardSpec, count: int, seed: int,
                                        board_corners=board.corners, square_mm=board.square_mm))
             if len(poses) == count:
                 return poses
-    raise ValueError(f"rig {rig.name!r}: found only {len(poses)} of {count} board poses that both views see; "
+    raise ValueRangeError(f"rig {rig.name!r}: found only {len(poses)} of {count} board poses that both views see; "
                      f"use a smaller board or a wider working range")
 
 

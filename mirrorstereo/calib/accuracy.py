@@ -24,6 +24,7 @@ from mirrorstereo.calib.calibrate import (
     split_views,
 )
 from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
+from mirrorstereo.rig.optics import kabsch
 
 
 def detect_pairs(calib: RigCalibration, frames: list[np.ndarray], pattern: tuple[int, int]):
@@ -62,15 +63,6 @@ def rectified_row_error(calib: RigCalibration, frames: list[np.ndarray], corners
     errors = [np.abs(rectify_points(calib.left, l)[:, 1] - rectify_points(calib.right, r)[:, 1])
               for _, l, r in detect_pairs(calib, frames, corners)]
     return np.concatenate(errors) if errors else np.zeros(0)
-
-
-def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rigid (R, t) minimising |R source + t - target|^2 over (N, 3) point sets."""
-    cs, ct = source.mean(axis=0), target.mean(axis=0)
-    U, _, Vt = np.linalg.svd((source - cs).T @ (target - ct))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    return R, ct - R @ cs
 
 
 def left_camera_pose(calib: RigCalibration, frames: list[np.ndarray], world_corners: list[np.ndarray],

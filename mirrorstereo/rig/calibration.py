@@ -26,8 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mirrorstereo.check import ConfigError
-from mirrorstereo.config import to_mapping
+from mirrorstereo.config import from_mapping, to_mapping
 from mirrorstereo.io.yamlio import load_yaml, save_yaml
+from mirrorstereo.rig.spec import RigSpec
 
 # OpenCV accepts 4, 5, 8, 12 or 14 distortion coefficients (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]]).
 DIST_LENGTHS = (4, 5, 8, 12, 14)
@@ -79,6 +80,43 @@ class ViewCalibration:
             raise ValueError(f"K: expected positive focal lengths, got fx={self.K[0, 0]}, fy={self.K[1, 1]}")
 
 
+def _set_matrices(obj, shapes: dict[str, tuple[int, ...]]) -> None:
+    """Store each named field of a frozen dataclass as a finite float64 array of its shape (any layout of the
+    right number of values is reshaped), or raise ValueError naming the field."""
+    for name, shape in shapes.items():
+        value = np.asarray(getattr(obj, name), dtype=np.float64)
+        if value.size != math.prod(shape):
+            raise ValueError(f"{name}: expected {math.prod(shape)} values {shape}, got {value.size}")
+        value = value.reshape(shape)
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"{name}: expected finite values")
+        object.__setattr__(obj, name, value)
+
+
+@dataclass(frozen=True, eq=False)
+class TracedRig:
+    """The physical rig fitted to the calibration boards: the ``traced`` depth model's geometry.
+
+    A convex mirror's view has no single centre of projection (its rays' origins move over the mirror), so
+    a pinhole-plus-distortion model of it is only right near the boards' depths. The fitted rig traces each
+    matched pixel's own ray off the mirror instead (:func:`mirrorstereo.recon.traced.traced_depth`).
+
+    Attributes:
+        rig: the fitted camera and mirrors (world = the real camera's frame, mm; the design's other fields).
+        R: (3, 3) rotation, world -> the stereo-left view's camera frame.
+        t: (3,) translation, mm (``X_left = R @ X_world + t``).
+        rms_mrad: RMS angle between each board corner and its fitted ray, mrad.
+    """
+
+    rig: RigSpec
+    R: np.ndarray
+    t: np.ndarray
+    rms_mrad: float = float("nan")
+
+    def __post_init__(self) -> None:
+        _set_matrices(self, {"R": (3, 3), "t": (3,)})
+
+
 @dataclass(frozen=True, eq=False)
 class RigCalibration:
     """Both calibrated views, their stereo geometry and the rectification.
@@ -94,6 +132,7 @@ class RigCalibration:
         rig: name of the rig spec the frames came from (informational).
         split_px: raw-frame column where the two mirrors meet; raw columns below it belong to mirror 0.
             NaN means the frame's centre, (w - 1) / 2.
+        traced: the physical rig fitted to the same boards (``mirrorstereo calibrate --fit-rig``), or None.
     """
 
     frame_size: tuple[int, int]
@@ -105,18 +144,12 @@ class RigCalibration:
     Q: np.ndarray
     rig: str = ""
     split_px: float = float("nan")
+    traced: TracedRig | None = None
 
     def __post_init__(self) -> None:
         if math.isnan(self.split_px):
             object.__setattr__(self, "split_px", (int(self.frame_size[0]) - 1) / 2.0)
-        for name, shape in (("R", (3, 3)), ("T", (3,)), ("Q", (4, 4))):
-            value = np.asarray(getattr(self, name), dtype=np.float64)
-            if value.size != math.prod(shape):
-                raise ValueError(f"{name}: expected {math.prod(shape)} values {shape}, got {value.size}")
-            value = value.reshape(shape)
-            if not np.all(np.isfinite(value)):
-                raise ValueError(f"{name}: expected finite values")
-            object.__setattr__(self, name, value)
+        _set_matrices(self, {"R": (3, 3), "T": (3,), "Q": (4, 4)})
         for name in ("frame_size", "rectified_size"):
             size = tuple(int(s) for s in getattr(self, name))
             if len(size) != 2 or min(size) <= 0:
@@ -186,7 +219,10 @@ class RigCalibration:
 
 def save_calibration(path: str | os.PathLike, calib: RigCalibration) -> None:
     """Write ``calib`` as YAML (matrices as nested lists), atomically."""
-    save_yaml(path, {"mirrorstereo_calibration": 1, **to_mapping(calib)})
+    data = to_mapping(calib)
+    if calib.traced is None:  # files without a rig fit stay as they were
+        data.pop("traced")
+    save_yaml(path, {"mirrorstereo_calibration": 1, **data})
 
 
 def load_calibration(path: str | os.PathLike) -> RigCalibration:
@@ -200,6 +236,8 @@ def load_calibration(path: str | os.PathLike) -> RigCalibration:
         raise ConfigError(f"{path}: not a mirrorstereo calibration file (no 'mirrorstereo_calibration: 1')")
     data = dict(data)
     data.pop("mirrorstereo_calibration")
+    if data.get("traced") is None:
+        data.pop("traced", None)
     return _build(RigCalibration, data, str(path), "")
 
 
@@ -220,6 +258,12 @@ def _build(cls: type, data: dict, source: str, prefix: str):
         if name in ("left", "right"):
             kwargs[name] = _build(ViewCalibration, value, source, f"{prefix}{name}.")
             continue
+        if name == "traced":
+            kwargs[name] = _build(TracedRig, value, source, f"{prefix}{name}.")
+            continue
+        if name == "rig" and cls is TracedRig:
+            kwargs[name] = from_mapping(RigSpec, value, source, f"{prefix}rig")
+            continue
         try:
             if name in ("rig",):
                 kwargs[name] = str(value)
@@ -227,7 +271,7 @@ def _build(cls: type, data: dict, source: str, prefix: str):
                 if isinstance(value, bool) or not isinstance(value, int):
                     raise TypeError
                 kwargs[name] = value
-            elif name in ("rms_px", "valid_radius", "split_px"):
+            elif name in ("rms_px", "valid_radius", "split_px", "rms_mrad"):
                 kwargs[name] = float(value)
             else:
                 kwargs[name] = np.asarray(value, dtype=np.float64)

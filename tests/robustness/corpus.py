@@ -196,6 +196,21 @@ def _calib(name: str, edit) -> Callable[[Path], Path]:
     return _yaml_edit(name, CALIB, edit)
 
 
+def _traced(**fields):
+    """An edit that gives the calibration a rig fit (the shipped default rig, identity pose) with ``fields``
+    replaced (a value None deletes the field)."""
+    def edit(data):
+        traced = {"rig": yaml.safe_load(RIG.read_text()), "R": np.eye(3).tolist(), "t": [0.0, 0.0, 0.0],
+                  "rms_mrad": 0.2}
+        for key, value in fields.items():
+            if value is None:
+                del traced[key]
+            else:
+                traced[key] = value
+        data["traced"] = traced
+    return edit
+
+
 CALIB_CASES = [
     BadInput("zero-byte", "calib", _bytes("zero.yaml", b""), "empty file"),
     BadInput("malformed-yaml", "calib", _text("malformed.yaml", "frame_size: [640, 480\nleft: {"), "malformed yaml"),
@@ -229,6 +244,12 @@ CALIB_CASES = [
     BadInput("rms-wrong-type", "calib", _calib("rms.yaml", _set("left", "rms_px", value="low")), "malformed value"),
     BadInput("other-frame-size", "calib", _calib("size.yaml", _set("frame_size", value=[320, 240])),
              "expects 320x240"),
+    BadInput("traced-nan-R", "calib", _calib("tracedR.yaml", _traced(R=[[math.nan] * 3] * 3)), "traced.R"),
+    BadInput("traced-short-t", "calib", _calib("tracedt.yaml", _traced(t=[1.0])), "traced.t: expected 3"),
+    BadInput("traced-no-rig", "calib", _calib("tracedrig.yaml", _traced(rig=None)), "traced.rig: missing"),
+    BadInput("traced-bad-rig", "calib",
+             _calib("tracedradius.yaml", _traced(rig={**yaml.safe_load(RIG.read_text()), "edge_distance_mm": -1})),
+             "edge_distance_mm"),
     BadInput("folder", "calib", _folder("calib.yaml"), "cannot read"),
     BadInput("missing", "calib", _missing("missing.yaml"), "file not found"),
 ]

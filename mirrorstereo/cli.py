@@ -74,12 +74,14 @@ def cmd_calibrate(args: argparse.Namespace) -> None:
     from mirrorstereo.rig.calibration import save_calibration
 
     check_writable(args.out)
+    design = _load_rig(args.fit_rig) if args.fit_rig else None  # a bad rig file fails before the frames are read
     paths = [Path(p) for p in args.images]
     frames = [read_image(p) for p in paths]
     options = CalibrationOptions(board_corners=args.board, square_mm=args.square_mm, model=args.model,
                                  split_px=args.split_px)
     t0 = time.perf_counter()
-    calib, report = calibrate_frames(frames, options, names=[str(p) for p in paths], rig_name=args.rig_name)
+    calib, report = calibrate_frames(frames, options, names=[str(p) for p in paths], rig_name=args.rig_name,
+                                     fit_rig=design)
     for index, reason in report.skipped:
         print(f"skipped {paths[index]}: {reason}")
     print(f"used {len(report.used)} of {len(frames)} frames ({time.perf_counter() - t0:.1f} s)")
@@ -87,6 +89,9 @@ def cmd_calibrate(args: argparse.Namespace) -> None:
           f"stereo {report.stereo_rms_px:.3f} px")
     print(f"stereo-left view: mirror {report.left_mirror}; baseline {report.baseline_mm:.2f} mm; "
           f"rectified size {calib.rectified_size[0]}x{calib.rectified_size[1]}")
+    if design is not None:
+        print(f"rig fit from {design.name!r}: RMS ray angle {report.rig_fit_mrad:.3f} mrad "
+              f"(depth model 'traced' available)")
     save_calibration(args.out, calib)
     print(f"wrote {args.out}")
 
@@ -231,6 +236,8 @@ def cmd_reconstruct(args: argparse.Namespace) -> None:
     calib, frame = _calibrated_frame(args.frame, setup.calib_path)
     out = Path(args.out)
     check_writable(out, folder=True)
+    if args.depth_model is None:
+        args.depth_model = "traced" if calib.traced is not None else "pinhole"
     rig = _load_rig(args.rig) if args.depth_model == "mirror" else None
     matcher = setup.matcher
     print(f"reconstruct: {args.frame} ({frame.shape[1]}x{frame.shape[0]}), matcher {matcher.name}, disparity "
@@ -356,14 +363,17 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     scenes = [load_scene(resolve_config(args.scene, "scene"))] if args.scene else args.seeds
     _check_depth_range(args.board_depth, "--board-depth")
     rig = _load_rig(args.rig)
-    sim = simulated_calibration(rig, boards=args.boards, seed=args.board_seed, depth_range_mm=args.board_depth)
+    sim = simulated_calibration(rig, boards=args.boards, seed=args.board_seed, depth_range_mm=args.board_depth,
+                                fit_rig=args.depth_model == "traced")
     rectifier = RemapRectifier(*rectification_maps(sim.calib), frame_size=sim.calib.frame_size)
     matcher = objects_matcher(sim.calib, args.matcher, SgmConfig(half_pixel_pass=args.half_pixel))
     rows = []
     for scene in tqdm(scenes, desc="scenes", unit="scene", disable=args.no_progress):
-        rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher)
+        rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher,
+                                    depth_models=(args.depth_model,))
     print(f"{len(rows)} objects in {len(scenes)} scenes, matcher {args.matcher}"
-          f"{' (half-pixel pass)' if args.half_pixel else ''}: median |error|, objects within 5 %, worst")
+          f"{' (half-pixel pass)' if args.half_pixel else ''}, depth model {args.depth_model}: median |error|, "
+          f"objects within 5 %, worst")
     print(budget_table(rows))
     if args.json:
         atomic_write_text(args.json, json.dumps(rows_to_json(rows), indent=1))
@@ -473,6 +483,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="distortion model of each view (default standard: k1 k2 p1 p2 k3)")
     p.add_argument("--split-px", type=float, default=None, help="raw column where the mirrors meet")
     p.add_argument("--rig-name", default="", help="recorded in the calibration file")
+    p.add_argument("--fit-rig", default=None, metavar="RIG",
+                   help="also fit the physical rig, starting from this rig file's design (its camera block: the "
+                        "camera's own calibration), for --depth-model traced")
     p.add_argument("--out", required=True, help="calibration file to write (YAML)")
     p.set_defaults(func=cmd_calibrate)
 
@@ -495,7 +508,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("frame")
     _calibration_arguments(p)
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--depth-model", choices=["pinhole", "mirror"], default="pinhole")
+    p.add_argument("--depth-model", choices=["pinhole", "mirror", "traced"], default=None,
+                   help="default: traced if the calibration has a rig fit (calibrate --fit-rig), else pinhole")
     p.add_argument("--rig", default="default", help="rig spec for --depth-model mirror (default: default)")
     p.set_defaults(func=cmd_reconstruct)
 
@@ -511,7 +525,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rig", default="default")
     p.add_argument("--scene", default="default")
     p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default="sgm")
-    p.add_argument("--depth-model", choices=["pinhole", "mirror"], default="pinhole")
+    p.add_argument("--depth-model", choices=["pinhole", "mirror", "traced"], default="traced",
+                   help="default traced: the calibration also fits the physical rig (cached)")
     p.add_argument("--out", default=None, help="folder for the outputs (default: print only)")
     _refine_arguments(p, "refine with the bundle's model")
     p.set_defaults(func=cmd_demo)
@@ -525,6 +540,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                  "configs/scene/default.yaml (the demo's)")
     p.add_argument("--matcher", choices=["sgm", "sad", "ssd", "graphcut"], default="sgm")
     p.add_argument("--half-pixel", action="store_true", help="sgm: add the half-pixel pass")
+    p.add_argument("--depth-model", choices=["pinhole", "traced"], default="pinhole",
+                   help="the depth model measured (traced: calibrate with a rig fit too)")
     p.add_argument("--boards", type=_positive_int, default=20, help="calibration boards (default 20, as the demo)")
     p.add_argument("--board-seed", type=int, default=1, help="seed of the calibration boards' poses (default 1)")
     p.add_argument("--board-depth", type=float, nargs=2, metavar=("NEAR", "FAR"), default=None,

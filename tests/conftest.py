@@ -22,20 +22,31 @@ MODEL = {"default": "standard", "planar": "standard", "wide": "thin_prism"}
 
 
 @functools.lru_cache(maxsize=None)
-def calibrated(name: str, train: int = 20, held_out: int = 6):
-    """(rig, calibration, report, training and held-out (frame, world corners) lists), once per session.
-
-    Training and held-out boards come from different seeds, so the checks never see a training pose.
-    """
-    from mirrorstereo.calib import CalibrationOptions, calibrate_frames
+def _boards(name: str, train: int, held_out: int):
     from mirrorstereo.sim.board import BoardSpec, render_boards
 
     rig = shipped_rig(name)
+    return render_boards(rig, BoardSpec(), train, seed=1), render_boards(rig, BoardSpec(), held_out, seed=1001)
+
+
+@functools.lru_cache(maxsize=None)
+def calibrated(name: str, train: int = 20, held_out: int = 6, fit_rig: bool = False):
+    """(rig, calibration, report, training and held-out (frame, world corners) lists), once per session.
+
+    Training and held-out boards come from different seeds, so the checks never see a training pose.
+    ``fit_rig``: also fit the physical rig (``calib.traced``), from a design off the rig by the tolerances
+    (:func:`~mirrorstereo.calib.simulated.as_designed`, seed 1), as the demo's calibration does.
+    """
+    from mirrorstereo.calib import CalibrationOptions, calibrate_frames
+    from mirrorstereo.calib.simulated import as_designed
+    from mirrorstereo.sim.board import BoardSpec
+
+    rig = shipped_rig(name)
     board = BoardSpec()
-    frames = render_boards(rig, board, train, seed=1)
+    frames, held = _boards(name, train, held_out)
     options = CalibrationOptions(board_corners=board.corners, square_mm=board.square_mm, model=MODEL[name])
-    calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=name)
-    held = render_boards(rig, board, held_out, seed=1001)
+    calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=name,
+                                     fit_rig=as_designed(rig, seed=1) if fit_rig else None)
     return rig, calib, report, frames, held
 
 
@@ -45,7 +56,7 @@ def rig_name(request):
 
 
 @functools.lru_cache(maxsize=None)
-def calibrated_chain(name: str):
+def calibrated_chain(name: str, fit_rig: bool = False):
     """(rig, calib, left pose, rectification maps, RemapRectifier) of a calibrated shipped rig, once.
 
     The pose (X_left = R X_world + t) comes from the training boards' true corners and serves only to
@@ -56,7 +67,7 @@ def calibrated_chain(name: str):
     from mirrorstereo.runtime.remap import RemapRectifier
     from mirrorstereo.sim.board import BoardSpec
 
-    rig, calib, _, train, _ = calibrated(name)
+    rig, calib, _, train, _ = calibrated(name, fit_rig=fit_rig)
     board = BoardSpec()
     pose = left_camera_pose(calib, [f.image for f, _ in train], [c for _, c in train], board.corners,
                             board.square_mm)

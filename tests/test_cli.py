@@ -49,6 +49,51 @@ def test_calibrate_then_rectify(tmp_path, capsys):
     assert read_image(tmp_path / "rect" / "side_by_side.png").shape[1] >= 2 * w
 
 
+def test_calibrate_with_a_rig_fit_then_reconstruct_traces(tmp_path, capsys):
+    from mirrorstereo.calib.simulated import as_designed
+    from mirrorstereo.config import resolve_config
+    from mirrorstereo.rig.spec import save_rig
+    from mirrorstereo.sim.render import render
+    from mirrorstereo.sim.scene import load_scene
+
+    rig, _, _, train, _ = calibrated("default")
+    capsys.readouterr()
+    paths = []
+    for i, (frame, _) in enumerate(train):
+        paths.append(tmp_path / f"board_{i:02d}.png")
+        write_image(paths[-1], frame.image)
+    save_rig(tmp_path / "design.yaml", as_designed(rig, seed=2))  # the rig file as designed, not as rendered
+    out_file = tmp_path / "rig-calib.yaml"
+    code, out, err = run(capsys, "calibrate", *paths, "--board", "9x6", "--square-mm", "16", "--fit-rig",
+                         tmp_path / "design.yaml", "--out", out_file)
+    assert code == 0, err
+    assert "rig fit from 'default': RMS ray angle" in out
+    calib = load_calibration(out_file)
+    assert calib.traced is not None and calib.traced.rms_mrad < 0.3
+    # reconstruct takes the traced model by default when the calibration has a rig fit
+    write_image(tmp_path / "frame.png", render(rig, load_scene(resolve_config("default", "scene"))).image)
+    code, out, err = run(capsys, "reconstruct", tmp_path / "frame.png", "--calib", out_file, "--out", tmp_path / "out")
+    assert code == 0, err
+    import json
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["depth_model"] == "traced" and len(report["objects"]) == 3
+
+
+def test_traced_without_a_rig_fit_is_one_line(tmp_path, capsys):
+    from mirrorstereo.config import resolve_config
+    from mirrorstereo.sim.render import render
+    from mirrorstereo.sim.scene import load_scene
+
+    rig, calib, _, _, _ = calibrated("default")
+    capsys.readouterr()
+    save_calibration(tmp_path / "rig-calib.yaml", calib)
+    write_image(tmp_path / "frame.png", render(rig, load_scene(resolve_config("default", "scene"))).image)
+    code, _, err = run(capsys, "reconstruct", tmp_path / "frame.png", "--calib", tmp_path / "rig-calib.yaml",
+                       "--depth-model", "traced", "--out", tmp_path / "out")
+    assert code == 2 and "--fit-rig" in _one_error_line(err)
+    assert not (tmp_path / "out").exists()
+
+
 def _one_error_line(err: str) -> str:
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1 and "Traceback" not in err, err

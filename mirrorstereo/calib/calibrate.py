@@ -10,6 +10,7 @@ whose window is chosen from where both views really have data.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -17,8 +18,11 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from mirrorstereo.calib.rig_fit import RigFitOptions, fit_rig
 from mirrorstereo.check import InputError, MirrorStereoError
-from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
+from mirrorstereo.rig.calibration import RigCalibration, TracedRig, ViewCalibration
+from mirrorstereo.rig.optics import kabsch
+from mirrorstereo.rig.spec import RigSpec
 
 MODEL_FLAGS = {
     "standard": 0,  # k1 k2 p1 p2 k3
@@ -79,6 +83,7 @@ class CalibrationReport:
         stereo_rms_px: RMS reprojection error of the stereo calibration, px.
         left_mirror: the mirror (0 or 1) whose view is the stereo-left camera.
         baseline_mm: |T|, mm.
+        rig_fit_mrad: RMS ray angle of the rig fit, mrad (NaN without one).
     """
 
     used: tuple[int, ...]
@@ -87,6 +92,7 @@ class CalibrationReport:
     stereo_rms_px: float
     left_mirror: int
     baseline_mm: float
+    rig_fit_mrad: float = float("nan")
 
 
 def default_split(frame_width: int) -> float:
@@ -222,7 +228,8 @@ def choose_left(R: np.ndarray, T: np.ndarray) -> tuple[int, np.ndarray, np.ndarr
 
 
 def calibrate_frames(frames: list[np.ndarray], options: CalibrationOptions = CalibrationOptions(),
-                     names: list[str] | None = None, rig_name: str = "") -> tuple[RigCalibration, CalibrationReport]:
+                     names: list[str] | None = None, rig_name: str = "", *, fit_rig: RigSpec | None = None,
+                     rig_fit: RigFitOptions = RigFitOptions()) -> tuple[RigCalibration, CalibrationReport]:
     """Calibrate both views and the stereo pair from raw checkerboard frames.
 
     Args:
@@ -230,9 +237,14 @@ def calibrate_frames(frames: list[np.ndarray], options: CalibrationOptions = Cal
         options: board and model settings.
         names: frame names for messages (default: their indices).
         rig_name: recorded in the calibration.
+        fit_rig: the rig's design; given, the physical rig is also fitted to the same corners
+            (:func:`~mirrorstereo.calib.rig_fit.fit_rig`) and kept as ``calib.traced`` (the ``traced`` depth
+            model).
+        rig_fit: settings of that fit.
 
     Raises:
         CalibrationError: fewer than ``options.min_frames`` frames where both views see the board.
+        RigFitError: the rig fit did not converge.
         InputError: frames of different sizes.
     """
     if not frames:
@@ -309,9 +321,44 @@ def calibrate_frames(frames: list[np.ndarray], options: CalibrationOptions = Cal
     right = ViewCalibration(order[1], Kr, dr, R2, P2, rms[order[1]], valid_radii[1])
     calib = RigCalibration(frame_size=(w, h), rectified_size=rect_size, left=left, right=right, R=R, T=T, Q=Q,
                            rig=rig_name, split_px=split)
+    fit_mrad = float("nan")
+    if fit_rig is not None:
+        traced = traced_rig(calib, fit_rig, image_points, objp, rig_fit)
+        calib = dataclasses.replace(calib, traced=traced)
+        fit_mrad = traced.rms_mrad
     report = CalibrationReport(used=tuple(used), skipped=tuple(skipped), rms_px=(rms[0], rms[1]),
-                               stereo_rms_px=float(stereo_rms), left_mirror=left_mirror, baseline_mm=baseline)
+                               stereo_rms_px=float(stereo_rms), left_mirror=left_mirror, baseline_mm=baseline,
+                               rig_fit_mrad=fit_mrad)
     return calib, report
+
+
+def traced_rig(calib: RigCalibration, design: RigSpec, image_points: tuple[list[np.ndarray], list[np.ndarray]],
+               object_points: np.ndarray, options: RigFitOptions = RigFitOptions()) -> TracedRig:
+    """Fit the physical rig to the corners the views' calibration used, and place it in the left view's frame.
+
+    Args:
+        calib: the views' calibration of the same frames.
+        design: the rig's design (the fit's start).
+        image_points: per mirror (0, 1), each frame's (N, 1, 2) corners in that mirror's view (flipped) pixels.
+        object_points: (N, 3) board corners, board frame, mm.
+
+    The world -> left transform is one rigid fit of the fitted boards' corners (world) onto the same boards
+    posed in the left view by its own intrinsics (solvePnP), so that traced points land in the frame every
+    other stage works in.
+    """
+    w = calib.frame_size[0]
+    pixels = np.stack([np.stack([p.reshape(-1, 2) for p in per_mirror]) for per_mirror in image_points])
+    pixels[..., 0] = w - 1 - pixels[..., 0]  # view (flipped) -> raw columns
+    fit = fit_rig(design, pixels, object_points, options)
+    world, left = fit.world_corners(np.asarray(object_points, np.float64)), []
+    for corners in image_points[calib.left.mirror]:
+        ok, rvec, tvec = cv2.solvePnP(object_points, corners, calib.left.K, calib.left.dist)
+        if not ok:
+            raise CalibrationError("a calibration board could not be posed in the left view")
+        R, _ = cv2.Rodrigues(rvec)
+        left.append(object_points @ R.T + tvec.reshape(1, 3))
+    R, t = kabsch(world.reshape(-1, 3), np.concatenate(left))
+    return TracedRig(fit.rig, R, t, fit.rms_mrad)
 
 
 def reprojection_rms(view: ViewCalibration, object_points: np.ndarray, image_points: list[np.ndarray]) -> float:

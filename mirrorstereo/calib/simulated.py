@@ -6,6 +6,7 @@ the same cached file (``$MIRRORSTEREO_CACHE`` or ``~/.cache/mirrorstereo``), mad
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -47,14 +48,42 @@ class SimulatedCalibration:
     path: Path
 
 
+# How far :func:`as_designed` puts a rig file from the rig itself: the camera as its own calibration (without
+# the mirrors) knows it, focal length (fraction) and principal point (px); each mirror as mounted, its centre
+# of curvature (mm, per axis) and radius (fraction).
+DESIGN_TOLERANCE = {"focal": 0.001, "principal_px": 0.3, "centre_mm": 2.0, "radius": 0.02}
+
+
+def as_designed(rig: RigSpec, seed: int = 0, scale: float = 1.0) -> RigSpec:
+    """The design a built ``rig`` came from: the rig moved by up to ``scale`` times :data:`DESIGN_TOLERANCE`
+    (seeded, uniform). A simulated rig fit starts from this, as a real one starts from the rig file, never
+    from the rendered rig itself."""
+    rng = np.random.default_rng(seed)
+    tol = {k: v * scale for k, v in DESIGN_TOLERANCE.items()}
+    camera = rig.camera
+    focal = 1.0 + rng.uniform(-tol["focal"], tol["focal"], 2)
+    pp = np.asarray(camera.principal_point_px) + rng.uniform(-tol["principal_px"], tol["principal_px"], 2)
+    camera = dataclasses.replace(camera, pixel_size_mm=tuple(float(s) for s in np.asarray(camera.pixel_size_mm) / focal),
+                                 principal_point_px=tuple(float(c) for c in pp))
+    mirrors = []
+    for mirror in rig.mirrors:
+        radius = mirror.radius_mm * (1.0 + rng.uniform(-tol["radius"], tol["radius"]))
+        centre = mirror.centre_mm + rng.uniform(-tol["centre_mm"], tol["centre_mm"], 3)
+        vertex = centre + radius * np.asarray(mirror.normal)
+        mirrors.append(dataclasses.replace(mirror, vertex_mm=tuple(float(v) for v in vertex), radius_mm=float(radius)))
+    return dataclasses.replace(rig, camera=camera, mirrors=tuple(mirrors))
+
+
 def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 20, seed: int = 1,
                           refresh: bool = False, log=print,
-                          depth_range_mm: tuple[float, float] | None = None) -> SimulatedCalibration:
+                          depth_range_mm: tuple[float, float] | None = None,
+                          fit_rig: bool = False) -> SimulatedCalibration:
     """Calibrate ``rig`` from ``boards`` rendered boards, or load the cached result of the same inputs.
 
     ``depth_range_mm``: (near, far) board distances from the mirrors' edge, mm; None: the rig's working
     range. Which boards calibrate (their count, seed and depths) moves the per-object figures more than
     most measurement changes do: ``mirrorstereo objects-check --boards N --board-depth NEAR FAR`` measures it.
+    ``fit_rig``: also fit the physical rig (the ``traced`` depth model), starting from :func:`as_designed`.
     """
     from mirrorstereo.calib import CalibrationOptions, calibrate_frames
     from mirrorstereo.calib.accuracy import left_camera_pose
@@ -66,6 +95,8 @@ def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 
               "version": __version__}
     if depth_range_mm is not None:  # absent from the key by default: earlier caches stay valid
         inputs["depth_range_mm"] = [float(v) for v in depth_range_mm]
+    if fit_rig:
+        inputs["fit_rig"] = {"design_seed": seed, "tolerance": DESIGN_TOLERANCE}
     key = json.dumps(inputs, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:12]
     path = cache_dir() / f"{rig.name}-{model}-{digest}.yaml"
@@ -78,11 +109,13 @@ def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 
     log(f"calibration: rendering {boards} boards through rig {rig.name!r} (first run only)")
     frames = render_boards(rig, board, boards, seed=seed, depth_range_mm=depth_range_mm)
     options = CalibrationOptions(board_corners=board.corners, square_mm=board.square_mm, model=model)
-    calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=rig.name)
+    calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=rig.name,
+                                     fit_rig=as_designed(rig, seed) if fit_rig else None)
     pose = left_camera_pose(calib, [f.image for f, _ in frames], [c for _, c in frames], board.corners,
                             board.square_mm)
     save_yaml(pose_path, {"R": pose[0].tolist(), "t": pose[1].tolist()})
     save_calibration(path, calib)
-    log(f"calibration: RMS {report.rms_px[0]:.3f}/{report.rms_px[1]:.3f} px, baseline {calib.baseline_mm:.2f} mm "
+    fitted = f", rig fit {report.rig_fit_mrad:.3f} mrad" if fit_rig else ""
+    log(f"calibration: RMS {report.rms_px[0]:.3f}/{report.rms_px[1]:.3f} px{fitted}, baseline {calib.baseline_mm:.2f} mm "
         f"({time.perf_counter() - t0:.0f} s) -> {path}")
     return SimulatedCalibration(calib, pose, path)

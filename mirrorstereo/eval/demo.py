@@ -14,8 +14,11 @@ from mirrorstereo.calib.simulated import simulated_calibration
 from mirrorstereo.rig.spec import RigSpec
 
 def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: str = "sgm",
-             depth_model: str = "pinhole", log=print, bundle=None) -> dict:
+             depth_model: str = "traced", log=print, bundle=None) -> dict:
     """Render the scene, calibrate (cached), reconstruct, and put the measurements beside the truth.
+
+    ``depth_model`` ``traced`` (the default) also fits the physical rig to the calibration boards, from a
+    design off the rendered rig by the tolerances (:func:`~mirrorstereo.calib.simulated.as_designed`).
 
     ``bundle`` (a :class:`~mirrorstereo.runtime.bundle.Bundle`) supplies the learned refinement and its hole
     filling; None gives the classical result. The figures say which (``refined``).
@@ -29,7 +32,7 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
     from mirrorstereo.sim.render import RenderOptions, render
     from mirrorstereo.sim.scene import load_scene
 
-    sim_calib = simulated_calibration(rig, log=log)
+    sim_calib = simulated_calibration(rig, log=log, fit_rig=depth_model == "traced")
     calib = sim_calib.calib
     scene = load_scene(scene_path)
     t0 = time.perf_counter()

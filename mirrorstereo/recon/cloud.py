@@ -12,6 +12,11 @@ Two depth models, both from :mod:`mirrorstereo.rig.depth` (the only place a dept
   formula's small-disparity term is k F / (2 (k + F)(k + 2F)) times the pinhole's λ δX / d, so on the
   default rig it is far from the calibrated depth: the formula is kept for comparison, not as the default.
 
+* ``traced``: the physical rig fitted to the calibration boards (``calib.traced``): each match's two rays
+  traced off the mirrors and triangulated (:mod:`mirrorstereo.recon.traced`); Z of the meeting point. A
+  convex mirror's view has no single centre of projection, so the pinhole model's depth drifts away from
+  the boards' depths (default rig: +0.4 % near, -0.3 % at 850-1070 mm); the traced depth does not.
+
 Points: X = (u - cx) Z / fx, Y = (v - cy) Z / fy, Z (rectified left camera frame, mm; u, v pixel centres
 at integer coordinates; fx, fy, cx, cy from the left view's ``P_rect``).
 
@@ -39,12 +44,13 @@ from typing import Literal
 import numpy as np
 
 from mirrorstereo.check import ConfigError, InputError, ValueRangeError, check_positive, check_shape
+from mirrorstereo.recon.traced import traced_points
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.depth import depth_mirror, depth_pinhole, disparity_pinhole
 from mirrorstereo.rig.spec import RigSpec
 
-DepthModel = Literal["pinhole", "mirror"]
-DEPTH_MODELS = ("pinhole", "mirror")
+DepthModel = Literal["pinhole", "mirror", "traced"]
+DEPTH_MODELS = ("pinhole", "mirror", "traced")
 
 
 def max_disparity_px(calib: RigCalibration, near_mm: float, multiple: int = 16) -> int:
@@ -98,7 +104,7 @@ def depth_from_disparity(disparity_px: np.ndarray, valid: np.ndarray, calib: Rig
         disparity_px: (H, W) float matched disparity, px (the matcher's: true = matched + offset).
         valid: (H, W) bool.
         calib: the rectified pair (f, B, offset).
-        model: ``pinhole`` or ``mirror`` (see the module docstring).
+        model: ``pinhole``, ``mirror`` or ``traced`` (see the module docstring).
         rig: the physical rig; required by ``mirror`` (k, F, λ).
 
     Returns:
@@ -106,7 +112,8 @@ def depth_from_disparity(disparity_px: np.ndarray, valid: np.ndarray, calib: Rig
         disparity is not positive.
 
     Raises:
-        ShapeError: shapes differ. ConfigError: unknown model, or ``mirror`` without a (convex) rig.
+        ShapeError: shapes differ. ConfigError: unknown model, ``mirror`` without a (convex) rig, or
+        ``traced`` without a rig fit in ``calib``.
     """
     check_shape(disparity_px, ("H", "W"), "disparity_px")
     check_shape(valid, disparity_px.shape, "valid")
@@ -121,6 +128,9 @@ def depth_from_disparity(disparity_px: np.ndarray, valid: np.ndarray, calib: Rig
             d_mm = np.where(d_mm > 0, d_mm, np.nan)  # the formula's own NaN for d <= 0
         depth = depth_mirror(d_mm, rig.edge_distance_mm, mirror_focal_mm(rig), rig.camera.focal_mm,
                              calib.baseline_mm)
+    elif model == "traced":
+        with np.errstate(invalid="ignore"):
+            depth = traced_points(np.where(true_px > 0, true_px, np.nan), calib)[..., 2]
     else:
         raise ConfigError(f"depth model: expected one of {DEPTH_MODELS}, got {model!r}")
     return depth.astype(np.float32)

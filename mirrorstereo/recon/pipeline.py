@@ -41,6 +41,7 @@ from mirrorstereo.match import Disparity, MatcherConfig, fill_holes, match
 from mirrorstereo.match.texture import textured, view_data, window_inside
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
 from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects
+from mirrorstereo.recon.traced import traced_points_at
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.segment import WatershedConfig, segment_objects
@@ -65,7 +66,7 @@ class Reconstruction:
         cloud: every point with a depth, coloured from the left view, with its label.
         objects: one measurement per object, in label order, from the matcher's measured pixels (also when
             refined: the network's values in an object's holes are no measurement of it).
-        depth_model: ``pinhole`` or ``mirror``.
+        depth_model: ``pinhole``, ``mirror`` or ``traced``.
         timings_s: seconds per stage (rectify, match, [fill, refine,] segment, depth, measure), read-only.
         warnings: messages about the result (also issued through :func:`warnings.warn`).
         refined: whether the learned refinement was applied.
@@ -122,7 +123,8 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
             :class:`~mirrorstereo.runtime.remap.RemapRectifier` (its ``valid_masks`` then bound the views'
             data); None builds one from ``calib`` (needs torch, once per calibration).
         rig: the physical rig; needed by ``depth_model="mirror"``.
-        depth_model: ``pinhole`` (calibrated, the default) or ``mirror`` (the paper's formula).
+        depth_model: ``pinhole`` (calibrated, the default), ``mirror`` (the paper's formula) or ``traced``
+            (the rig fit's own rays, ``calib.traced``: right away from the calibration boards' depths).
         segmentation: watershed settings.
         measure: measurement settings.
         background_frame_bgr: optional raw frame of the empty rig (same size), which helps segmentation.
@@ -138,9 +140,11 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
 
     Raises:
         ShapeError: the frame's size differs from the calibration's. InputError: not uint8.
-        ConfigError: ``mirror`` without a convex rig.
+        ConfigError: ``mirror`` without a convex rig, ``traced`` without a rig fit.
     """
     _check_frame(frame_bgr, calib, "frame_bgr")
+    if depth_model == "traced" and calib.traced is None:  # before any work, not after the matching
+        traced_points_at(calib, np.zeros((0, 2)), np.zeros(0))  # raises the ConfigError naming --fit-rig
     if background_frame_bgr is not None:
         _check_frame(background_frame_bgr, calib, "background_frame_bgr")
     timings: dict[str, float] = {}

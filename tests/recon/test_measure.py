@@ -208,16 +208,16 @@ def test_measure_handles_no_objects_and_tiny_ones():
 # against the truth ray-traced along the rectified view's own rays (mirrorstereo.eval.objects).
 
 def _setup():
-    return calibrated_chain("default")
+    return calibrated_chain("default", fit_rig=True)  # the views' calibration is the same with or without the fit
 
 
 def _rendered_errors(seed):
-    """:class:`~mirrorstereo.eval.objects.ObjectErrors` of scene ``seed``, both depth models."""
+    """:class:`~mirrorstereo.eval.objects.ObjectErrors` of scene ``seed``, all three depth models."""
     from mirrorstereo.eval.objects import objects_matcher, scene_object_errors
 
     rig, calib, pose, maps, rectifier = _setup()
     return scene_object_errors(seed, rig, calib, pose, rectifier, objects_matcher(calib),
-                               depth_models=("pinhole", "mirror"))
+                               depth_models=("pinhole", "mirror", "traced"))
 
 
 def test_rendered_objects_depth_distance_area_volume():
@@ -251,3 +251,15 @@ def test_rendered_objects_depth_distance_area_volume():
     for r in rows:
         assert r.depth["mirror"] > 10 * r.depth["pinhole"]
         assert r.errors["mirror"]["distance"] < -0.25  # always too near, by at least a quarter
+    # the rig fit's rays (traced): the pinhole model's depth drifts with distance from the boards' depths
+    # (mirrorstereo calib-check --held-out-depth), the physical rig's does not. Seeds 0-9: depth median
+    # 0.19 %, 30/30 within 1 %, worst 0.34 % (development seeds 100-129: 90/90, worst 0.40 %); distance
+    # median 0.2 %, worst 0.7 %; volume median 1.8 %, 28/30 within 5 %, worst 8.7 % (pinhole: 3.0 %, 21/30);
+    # area as the pinhole's (median 4.3 %, 17/30: the matcher's depth on the faces, not the geometry).
+    # Seeds 0 and 1: depth worst 0.25 %, distance worst 0.31 %, volume median 2.3 %, worst 3.8 %.
+    traced = {q: np.abs([r.errors["traced"][q] for r in rows]) for q in ("distance", "area", "volume")}
+    traced["depth"] = np.abs([r.depth["traced"] for r in rows])
+    assert traced["depth"].max() <= 0.005, traced["depth"]
+    assert traced["distance"].max() <= 0.01, traced["distance"]
+    assert np.median(traced["volume"]) <= 0.03 and traced["volume"].max() <= 0.05, traced["volume"]
+    assert np.median(traced["area"]) <= 0.08 and traced["area"].max() <= 0.35, traced["area"]

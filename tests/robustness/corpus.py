@@ -618,6 +618,8 @@ COMMANDS: dict[str, list[Command]] = {
         Command("calib-check", lambda bad, work: _s("calib-check", "--rig", bad, "--model", "standard")),
         Command("bench", lambda bad, work: _s("bench", "sim", "--rig", bad, "--repeats", 1)),
         Command("objects-check", lambda bad, work: _s("objects-check", "--rig", bad, "--seeds", 0, "--no-progress")),
+        Command("calibrate-fit-rig", lambda bad, work: _s("calibrate", FRAME, "--board", "9x6", "--square-mm", 16,
+                                                          "--fit-rig", bad, "--out", work / "calib.yaml")),
         # hook: `mirrorstereo ablate --rig` once it exists
     ],
     "scene": [

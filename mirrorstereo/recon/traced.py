@@ -1,0 +1,144 @@
+"""The ``traced`` depth model: each matched pair of rectified pixels back to its two physical rays.
+
+A rectified pixel goes back through its view's rectification and distortion to a raw camera pixel; the
+fitted rig (:class:`~mirrorstereo.rig.calibration.TracedRig`) traces that pixel's ray to its mirror and
+reflects it; the two reflected rays of a match meet (closest approach, midpoint) at the point. Unlike the
+pinhole model's Z = f B / d, nothing assumes that a convex mirror's view has one centre of projection, so
+the depth stays right away from the calibration boards' depths.
+
+Example:
+    >>> import numpy as np
+    >>> target = np.array([[10.0, 0.0, 80.0]])
+    >>> o0, o1 = np.zeros((1, 3)), np.array([[60.0, 0.0, 0.0]])
+    >>> unit = lambda v: v / np.linalg.norm(v, axis=1, keepdims=True)
+    >>> triangulate_rays(o0, unit(target - o0), o1, unit(target - o1)).round(6).tolist()
+    [[10.0, 0.0, 80.0]]
+"""
+
+from __future__ import annotations
+
+import functools
+
+import cv2
+import numpy as np
+
+from mirrorstereo.check import ConfigError, check_shape
+from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
+from mirrorstereo.sim.raytrace import trace_camera_rays
+
+
+def triangulate_rays(o0: np.ndarray, d0: np.ndarray, o1: np.ndarray, d1: np.ndarray) -> np.ndarray:
+    """Midpoint of the closest approach of rays (o0, d0) and (o1, d1), each (N, 3) mm (d of unit length).
+
+    Returns (N, 3) mm; NaN for parallel rays.
+    """
+    w = o0 - o1
+    b = np.sum(d0 * d1, axis=-1)
+    d = np.sum(d0 * w, axis=-1)
+    e = np.sum(d1 * w, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = 1.0 - b * b
+        den = np.where(den > 1e-12, den, np.nan)
+        s = (b * e - d) / den
+        t = (e - b * d) / den
+    return 0.5 * ((o0 + s[:, None] * d0) + (o1 + t[:, None] * d1))
+
+
+def raw_pixels(calib: RigCalibration, view: ViewCalibration, rectified_px: np.ndarray) -> np.ndarray:
+    """Raw camera pixels (N, 2) of rectified pixels (N, 2) of ``view`` (its own ``P_rect``): through the
+    rectifying rotation and the view's distortion, then un-flipped (u = W - 1 - u')."""
+    P = view.P_rect
+    xy = np.stack([(rectified_px[:, 0] - P[0, 2]) / P[0, 0], (rectified_px[:, 1] - P[1, 2]) / P[1, 1]], axis=1)
+    rays = np.concatenate([xy, np.ones((len(xy), 1))], axis=1) @ view.R_rect  # R_rect^T applied to each row
+    rvec, _ = cv2.Rodrigues(np.eye(3))
+    uv, _ = cv2.projectPoints(rays.reshape(-1, 1, 3), rvec, np.zeros(3), view.K, view.dist)
+    uv = uv.reshape(-1, 2)
+    uv[:, 0] = calib.frame_size[0] - 1 - uv[:, 0]
+    return uv
+
+
+def _check_fit(calib: RigCalibration) -> None:
+    if calib.traced is None:
+        raise ConfigError("depth model 'traced' needs a calibration with a rig fit (mirrorstereo calibrate "
+                          "--fit-rig RIG)")
+
+
+def _view_rays(calib: RigCalibration, view: ViewCalibration, rectified_px: np.ndarray):
+    """(origin, direction) (N, 3) world mm of rectified pixels (N, 2) of ``view``; NaN off its own mirror."""
+    origin, direction, _, _, mirror = trace_camera_rays(calib.traced.rig, raw_pixels(calib, view, rectified_px))
+    direction[mirror != view.mirror] = np.nan
+    return origin, direction
+
+
+def _to_rectified_left(calib: RigCalibration, world: np.ndarray) -> np.ndarray:
+    return (world @ calib.traced.R.T + calib.traced.t) @ calib.left.R_rect.T
+
+
+def traced_points_at(calib: RigCalibration, left_px: np.ndarray, true_disparity_px: np.ndarray) -> np.ndarray:
+    """Points (N, 3) of matches at rectified left pixels ``left_px`` (N, 2) with true disparities (N,) px
+    (matched + ``calib.disparity_offset_px``), rectified left camera frame, mm; NaN where a ray misses its
+    own mirror.
+
+    Raises:
+        ConfigError: the calibration has no rig fit.
+    """
+    _check_fit(calib)
+    left_px = np.asarray(left_px, dtype=np.float64)
+    # the right view's P_rect holds the disparity offset: its pixel u - d_matched has x = (u - cx - d) / f
+    right_px = np.stack([left_px[:, 0] - true_disparity_px + calib.disparity_offset_px, left_px[:, 1]], axis=1)
+    world = triangulate_rays(*_view_rays(calib, calib.left, left_px), *_view_rays(calib, calib.right, right_px))
+    return _to_rectified_left(calib, world)
+
+
+@functools.lru_cache(maxsize=4)
+def ray_tables(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The reflected ray of every rectified pixel of both views, once per calibration.
+
+    Returns:
+        (left origin, left direction, right origin, right direction), each (H, W, 3) float64, world mm
+        (H, W the rectified size); NaN where a pixel's ray misses its own mirror.
+    """
+    _check_fit(calib)
+    width, height = calib.rectified_size
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    px = np.stack([u.ravel(), v.ravel()], axis=1)
+    tables = []
+    for view in (calib.left, calib.right):
+        tables += [a.reshape(height, width, 3) for a in _view_rays(calib, view, px)]
+    return tuple(tables)
+
+
+def traced_points(true_disparity_px: np.ndarray, calib: RigCalibration) -> np.ndarray:
+    """(H, W, 3) float64 points of a disparity map of the rectified left view, rectified left camera frame, mm.
+
+    The rays come from :func:`ray_tables`; a right pixel between two columns takes the linear blend of their
+    rays (the rays turn smoothly: on the default rig the depth is within 0.01 % of the one traced at the
+    sub-pixel itself, median 5e-7, 20000 random matches; 44 ms for 112 000 matches at 528x360 on 2 cores).
+
+    Args:
+        true_disparity_px: (H, W) true disparity, px (matched + ``calib.disparity_offset_px``), NaN where none;
+            (H, W) = the calibration's rectified size.
+        calib: a calibration with a rig fit (``calib.traced``).
+
+    Returns NaN where there is no disparity, where the right pixel falls outside the right view, or where a
+    ray misses its own mirror.
+
+    Raises:
+        ConfigError: the calibration has no rig fit. ShapeError: not the rectified size.
+    """
+    _check_fit(calib)
+    width, height = calib.rectified_size
+    check_shape(true_disparity_px, (height, width), "true_disparity_px (the calibration's rectified size)")
+    left_o, left_d, right_o, right_d = ray_tables(calib)
+    out = np.full((height, width, 3), np.nan)
+    v, u = np.nonzero(np.isfinite(true_disparity_px))
+    column = u - (true_disparity_px[v, u] - calib.disparity_offset_px)  # the match, right view pixels
+    inside = (column >= 0) & (column <= width - 1)
+    v, u, column = v[inside], u[inside], column[inside]
+    first = np.minimum(np.floor(column).astype(np.intp), width - 2)
+    w = (column - first)[:, None]
+    origin = (1 - w) * right_o[v, first] + w * right_o[v, first + 1]
+    direction = (1 - w) * right_d[v, first] + w * right_d[v, first + 1]
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    out[v, u] = _to_rectified_left(calib, triangulate_rays(left_o[v, u], left_d[v, u], origin, direction))
+    return out

@@ -1,0 +1,139 @@
+"""The physical rig fit and the ``traced`` depth model, on rendered boards against the simulator's truth."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+from mirrorstereo.calib.accuracy import detect_pairs, left_camera_pose, rectify_points
+from mirrorstereo.calib.calibrate import board_object_points
+from mirrorstereo.calib.rig_fit import RigFitError, fit_rig
+from mirrorstereo.calib.simulated import as_designed
+from mirrorstereo.check import ConfigError
+from mirrorstereo.recon import depth_from_disparity
+from mirrorstereo.recon.traced import traced_points_at, triangulate_rays
+from mirrorstereo.rig.calibration import load_calibration, save_calibration
+from mirrorstereo.sim.board import BoardSpec, render_boards
+from mirrorstereo.sim.raytrace import trace_camera_rays
+from tests.conftest import calibrated, shipped_rig
+
+BOARD = BoardSpec()
+OBJECT_POINTS = board_object_points(BOARD.corners, BOARD.square_mm).astype(np.float64)
+
+
+def images(pairs):
+    return [frame.image for frame, _ in pairs]
+
+
+def fitted():
+    """(calibration with a rig fit from a design off the rig by the tolerances, the design), default rig."""
+    rig, calib, report, _, _ = calibrated("default", fit_rig=True)
+    assert report.rig_fit_mrad == calib.traced.rms_mrad
+    return calib, as_designed(rig, seed=1)
+
+
+@functools.lru_cache(maxsize=None)
+def far_boards():
+    """Held-out boards out to 1000 mm from the edge (the training boards stop at 800), with their raw corners."""
+    rig = shipped_rig("default")
+    return render_boards(rig, BOARD, 8, seed=1002, depth_range_mm=(300.0, 1000.0))
+
+
+def _raw_corners(calib, frames):
+    """(2, B, N, 2) raw pixels of each board's corners through mirror 0 and 1, and the boards' indices."""
+    pairs = detect_pairs(calib, frames, BOARD.corners)
+    by_mirror = {calib.left.mirror: [p[1] for p in pairs], calib.right.mirror: [p[2] for p in pairs]}
+    pixels = np.stack([np.stack([c.reshape(-1, 2) for c in by_mirror[m]]) for m in (0, 1)]).astype(np.float64)
+    pixels[..., 0] = calib.frame_size[0] - 1 - pixels[..., 0]
+    return pixels, [p[0] for p in pairs]
+
+
+def _per_board_range_error(rig, pixels, world):
+    """Median signed error of each board's triangulated corner distances from the camera, fraction."""
+    rays = [trace_camera_rays(rig, pixels[m].reshape(-1, 2))[:2] for m in (0, 1)]
+    found = np.linalg.norm(triangulate_rays(*rays[0], *rays[1]), axis=1)
+    true = np.linalg.norm(world.reshape(-1, 3), axis=1)
+    return np.median((found / true - 1).reshape(len(world), -1), axis=1)
+
+
+def test_rig_fit_holds_depth_beyond_the_boards():
+    calib, design = fitted()
+    rig = shipped_rig("default")
+    held = far_boards()
+    pixels, index = _raw_corners(calib, images(held))
+    world = np.stack([held[i][1] for i in index])
+    assert len(index) >= 6
+    error = {name: _per_board_range_error(r, pixels, world) for name, r in
+             (("fit", calib.traced.rig), ("design", design), ("truth", rig))}
+    # the design alone is off by percents (seed 1: 3.5 % median, 9 % worst board); the fit brings every held-out
+    # board, out to 1000 mm, within 0.4 % (measured on 24 boards: 0.30 % worst; the true rig 0.22 %, the
+    # corners' own noise)
+    assert np.max(np.abs(error["design"])) > 0.02, error["design"]
+    assert np.max(np.abs(error["fit"])) <= 0.004, error["fit"]
+    assert np.max(np.abs(error["truth"])) <= 0.004, error["truth"]  # the harness: true rig, same corners
+    assert calib.traced.rms_mrad < 0.3
+
+
+def test_traced_points_of_held_out_corners_match_the_truth():
+    calib, _ = fitted()
+    rig, _, _, train, _ = calibrated("default")
+    held = far_boards()
+    # the truth carried into the left camera frame as every object figure does (true training corners)
+    R, t = left_camera_pose(calib, images(train), [c for _, c in train], BOARD.corners, BOARD.square_mm)
+    for index, left, right in detect_pairs(calib, images(held), BOARD.corners):
+        left_px = rectify_points(calib.left, left)
+        right_px = rectify_points(calib.right, right)
+        true_disparity = left_px[:, 0] - right_px[:, 0] + calib.disparity_offset_px
+        points = traced_points_at(calib, left_px, true_disparity)
+        true = (held[index][1] @ R.T + t) @ calib.left.R_rect.T
+        # Z within 0.5 % of each board (the rig fit's 0.4 % plus the pose's own fit), no ray lost
+        assert np.all(np.isfinite(points))
+        assert abs(np.median(points[:, 2] / true[:, 2] - 1)) <= 0.005, index
+    # the map form (depth_from_disparity) gives the point form's depth at a pixel centre, and NaN elsewhere
+    v, u = np.rint(left_px[0, ::-1]).astype(int)
+    disparity = np.full(calib.rectified_size[::-1], np.nan, np.float32)
+    disparity[v, u] = true_disparity[0] - calib.disparity_offset_px
+    depth = depth_from_disparity(disparity, np.isfinite(disparity), calib, "traced")
+    expected = traced_points_at(calib, np.array([[u, v]], float), np.array([disparity[v, u] + calib.disparity_offset_px]))
+    assert np.isclose(depth[v, u], expected[0, 2], rtol=1e-6) and np.isnan(depth).sum() == depth.size - 1
+
+
+def test_a_design_far_from_the_rig_is_refused():
+    calib, _ = fitted()
+    rig, _, _, train, _ = calibrated("default")
+    pixels, _ = _raw_corners(calib, images(train[:8]))
+    with pytest.raises(RigFitError, match="did not converge"):
+        fit_rig(as_designed(rig, seed=0, scale=6.0), pixels, OBJECT_POINTS)
+
+
+def test_planar_rig_and_bad_shapes_are_refused():
+    planar = shipped_rig("planar")
+    with pytest.raises(RigFitError, match="planar"):
+        fit_rig(planar, np.zeros((2, 3, len(OBJECT_POINTS), 2)), OBJECT_POINTS)
+    with pytest.raises(ValueError, match="expected"):
+        fit_rig(shipped_rig("default"), np.zeros((3, len(OBJECT_POINTS), 2)), OBJECT_POINTS)
+
+
+def test_traced_needs_a_rig_fit():
+    _, calib, _, _, _ = calibrated("default")
+    assert calib.traced is None
+    disparity = np.ones(calib.rectified_size[::-1], np.float32)
+    with pytest.raises(ConfigError, match="--fit-rig"):
+        depth_from_disparity(disparity, np.ones(disparity.shape, bool), calib, "traced")
+
+
+def test_calibration_with_a_rig_fit_round_trips(tmp_path):
+    calib, _ = fitted()
+    save_calibration(tmp_path / "calib.yaml", calib)
+    back = load_calibration(tmp_path / "calib.yaml")
+    assert back.traced.rig == calib.traced.rig
+    assert np.array_equal(back.traced.R, calib.traced.R) and np.array_equal(back.traced.t, calib.traced.t)
+    assert back.traced.rms_mrad == calib.traced.rms_mrad
+    # without a fit the file has no 'traced' key, as before the fit existed
+    plain = dataclasses.replace(calib, traced=None)
+    save_calibration(tmp_path / "plain.yaml", plain)
+    assert "traced" not in (tmp_path / "plain.yaml").read_text()
+    assert load_calibration(tmp_path / "plain.yaml").traced is None

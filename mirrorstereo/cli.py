@@ -316,17 +316,24 @@ def cmd_calib_check(args: argparse.Namespace) -> None:
           f"{'depth err % centre/mid/edge':>28}")
     for rig_name in args.rig:
         for model in args.model:
-            r = evaluate_rig(_load_rig(rig_name), model, train=args.train, held_out=args.held_out,
-                             held_out_depth_mm=args.held_out_depth)
+            rig = _load_rig(rig_name)
+            r = evaluate_rig(rig, model, train=args.train, held_out=args.held_out,
+                             held_out_depth_mm=args.held_out_depth, fit_rig=args.fit_rig and rig.convex)
             rms = "/".join(f"{v:.3f}" for v in r["heldout_rms_px"])
             rows = f"{r['row_error_median_px']:.3f}/{r['row_error_max_px']:.2f}"
             base = f"{r['baseline_mm']:.2f} ({r['paraxial_baseline_mm']:.2f})"
             depth = "/".join(f"{v:.2f}" for v in r["depth_error_pct_centre_mid_periphery"])
             print(f"{rig_name:<8} {model:<10} {rms:>16} {rows:>16} {base:>16} {depth:>28}", flush=True)
-            if args.held_out_depth:  # how the depth drifts beyond the training boards' depths
-                bands = ", ".join(f"{near:.0f}-{far:.0f} mm {median:+.2f} % ({p10:+.2f}..{p90:+.2f})"
-                                  for near, far, median, p10, p90 in r["signed_depth_error_pct_by_distance"])
-                print(f"{'':<19} signed depth error (median, 10th..90th percentile) by depth: {bands}", flush=True)
+            def bands(rows) -> str:
+                return ", ".join(f"{near:.0f}-{far:.0f} mm {median:+.2f} % ({p10:+.2f}..{p90:+.2f})"
+                                 for near, far, median, p10, p90 in rows)
+
+            if args.held_out_depth or "rig_fit_mrad" in r:  # how the depth drifts beyond the boards' depths
+                print(f"{'':<19} signed depth error (median, 10th..90th percentile) by depth: "
+                      f"{bands(r['signed_depth_error_pct_by_distance'])}", flush=True)
+            if "rig_fit_mrad" in r:
+                print(f"{'':<19} traced (rig fit, {r['rig_fit_mrad']:.3f} mrad): "
+                      f"{bands(r['traced_signed_depth_error_pct_by_distance'])}", flush=True)
 
 
 def _seeds(text: str) -> list[int]:
@@ -559,6 +566,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--held-out-depth", type=float, nargs=2, metavar=("NEAR", "FAR"), default=None,
                    help="held-out boards' distances from the mirrors' edge, mm (default: the rig's working range); "
                         "also prints the signed depth error by depth")
+    p.add_argument("--fit-rig", action="store_true",
+                   help="also fit the physical rig (convex rigs) and print the traced depth's signed error by depth")
     p.set_defaults(func=cmd_calib_check)
 
     p = sub.add_parser("bench", help="speed benchmarks (medians): the simulator, or the edge pipeline stage by stage")

@@ -248,3 +248,14 @@ def test_board_depth_ranges_are_checked_before_any_rendering(capsys):
                  ("calib-check", "--rig", "default", "--model", "standard", "--held-out-depth", "0", "800")):
         code, out, err = run(capsys, *argv)
         assert code == 2 and "expected 0 < NEAR < FAR mm" in _one_error_line(err) and not out
+
+
+def test_calib_check_with_a_rig_fit_prints_both_depth_models(capsys):
+    code, out, err = run(capsys, "calib-check", "--rig", "default", "planar", "--model", "standard", "--train", 8,
+                         "--held-out", 3, "--fit-rig")
+    assert code == 0, err
+    rows = [line for line in out.splitlines() if "by depth:" in line or "traced (rig fit" in line]
+    # the convex rig gets both models' lines; the planar one (a central view: nothing to fit) its figures only
+    assert len(rows) == 2 and "traced (rig fit" in rows[1] and out.splitlines()[-1].startswith("planar"), out
+    bands = re.findall(r"([+-]\d+\.\d+) % \(", rows[1])
+    assert len(bands) == 3 and all(abs(float(b)) < 1.0 for b in bands), rows[1]

@@ -100,16 +100,22 @@ class FieldError:
 
 
 def _triangulated_depths(calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray], frames: list[np.ndarray],
-                         world_corners: list[np.ndarray], corners: tuple[int, int]):
+                         world_corners: list[np.ndarray], corners: tuple[int, int], model: str = "pinhole"):
     """(z_est, z_true, rectified left px (N, 2)) of every board corner both views detect, mm: triangulated
-    from both rectified views, and the simulator's truth in the rectified left frame."""
+    from both rectified views (``pinhole``: through ``Q``; ``traced``: the rig fit's rays), and the
+    simulator's truth in the rectified left frame."""
+    from mirrorstereo.recon.traced import traced_points_at
+
     R_wl, t_wl = pose
     estimated, true, pixels = [], [], []
     for index, left, right in detect_pairs(calib, frames, corners):
         pl, pr = rectify_points(calib.left, left), rectify_points(calib.right, right)
         disparity = pl[:, 0] - pr[:, 0]
-        homogeneous = np.concatenate([pl, disparity[:, None], np.ones((len(pl), 1))], axis=1) @ calib.Q.T
-        estimated.append(homogeneous[:, 2] / homogeneous[:, 3])
+        if model == "traced":
+            estimated.append(traced_points_at(calib, pl, disparity + calib.disparity_offset_px)[:, 2])
+        else:
+            homogeneous = np.concatenate([pl, disparity[:, None], np.ones((len(pl), 1))], axis=1) @ calib.Q.T
+            estimated.append(homogeneous[:, 2] / homogeneous[:, 3])
         true.append(((world_corners[index] @ R_wl.T + t_wl) @ calib.left.R_rect.T)[:, 2])
         pixels.append(pl)
     if not estimated:
@@ -134,17 +140,18 @@ def depth_error_by_field(calib: RigCalibration, pose: tuple[np.ndarray, np.ndarr
 
 def depth_error_by_distance(calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray], frames: list[np.ndarray],
                             world_corners: list[np.ndarray], corners: tuple[int, int],
-                            bands: int = 3) -> list[tuple[float, float, float, float, float]]:
+                            bands: int = 3, model: str = "pinhole") -> list[tuple[float, float, float, float, float]]:
     """Signed depth error of triangulated held-out corners in equal-count bands of true depth.
 
     The pinhole-plus-distortion model of a convex mirror view holds best at the depths its boards were
-    at; held-out boards beyond them (``render_boards(depth_range_mm=...)``) show how it drifts.
+    at; held-out boards beyond them (``render_boards(depth_range_mm=...)``) show how it drifts. ``model``
+    ``traced`` triangulates the rig fit's rays instead (``calib.traced``).
 
     Returns:
         Per band, near to far: (min depth mm, max depth mm, median, 10th and 90th percentile of
         Z_est / Z_true - 1 in percent).
     """
-    z_est, z_true, _ = _triangulated_depths(calib, pose, frames, world_corners, corners)
+    z_est, z_true, _ = _triangulated_depths(calib, pose, frames, world_corners, corners, model)
     error = 100 * (z_est / z_true - 1)
     out = []
     for part in np.array_split(np.argsort(z_true), bands):
@@ -155,11 +162,13 @@ def depth_error_by_distance(calib: RigCalibration, pose: tuple[np.ndarray, np.nd
 
 
 def evaluate_rig(rig, model: str = "standard", train: int = 20, held_out: int = 8, seed: int = 1,
-                 fix_intrinsics: bool = False, held_out_depth_mm: tuple[float, float] | None = None) -> dict:
+                 fix_intrinsics: bool = False, held_out_depth_mm: tuple[float, float] | None = None,
+                 fit_rig: bool = False) -> dict:
     """Calibrate a rig from rendered boards and measure the result on held-out boards (simulation only).
 
     ``held_out_depth_mm``: (near, far) distances of the held-out boards from the mirrors' edge, mm; None:
-    the rig's working range, where the training boards are.
+    the rig's working range, where the training boards are. ``fit_rig``: also fit the physical rig (from
+    :func:`~mirrorstereo.calib.simulated.as_designed`) and measure the traced depth the same way.
 
     Returns a flat dict of figures: training and held-out RMS per view (px), median and max rectified
     row error (px), calibrated and paraxial baselines (mm), median relative depth error of board
@@ -175,7 +184,12 @@ def evaluate_rig(rig, model: str = "standard", train: int = 20, held_out: int = 
     held = render_boards(rig, board, held_out, seed=seed + 1000, depth_range_mm=held_out_depth_mm)
     options = CalibrationOptions(board_corners=board.corners, square_mm=board.square_mm, model=model,
                                  fix_intrinsics=fix_intrinsics)
-    calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=rig.name)
+    design = None
+    if fit_rig:
+        from mirrorstereo.calib.simulated import as_designed
+
+        design = as_designed(rig, seed)
+    calib, report = calibrate_frames([f.image for f, _ in frames], options, rig_name=rig.name, fit_rig=design)
     held_images = [f.image for f, _ in held]
     heldout = heldout_reprojection(calib, held_images, board.corners, board.square_mm)
     rows = rectified_row_error(calib, held_images, board.corners)
@@ -183,6 +197,11 @@ def evaluate_rig(rig, model: str = "standard", train: int = 20, held_out: int = 
                             board.square_mm)
     field = depth_error_by_field(calib, pose, held_images, [c for _, c in held], board.corners)
     by_depth = depth_error_by_distance(calib, pose, held_images, [c for _, c in held], board.corners)
+    traced = {}
+    if fit_rig:
+        traced = {"rig_fit_mrad": report.rig_fit_mrad,
+                  "traced_signed_depth_error_pct_by_distance": depth_error_by_distance(
+                      calib, pose, held_images, [c for _, c in held], board.corners, model="traced")}
     return {
         "rig": rig.name, "model": model, "frames_used": len(report.used), "train_rms_px": report.rms_px,
         "heldout_rms_px": heldout, "row_error_median_px": float(np.median(rows)),
@@ -191,4 +210,5 @@ def evaluate_rig(rig, model: str = "standard", train: int = 20, held_out: int = 
         "depth_error_pct_centre_mid_periphery": tuple(float(v) for v in field.median_rel_error_pct),
         "signed_depth_error_pct_by_distance": by_depth,
         "rectified_size": calib.rectified_size, "disparity_offset_px": calib.disparity_offset_px,
+        **traced,
     }

@@ -8,7 +8,7 @@ import functools
 import numpy as np
 import pytest
 
-from mirrorstereo.calib.accuracy import detect_pairs, left_camera_pose, rectify_points
+from mirrorstereo.calib.accuracy import depth_error_by_distance, detect_pairs, left_camera_pose, rectify_points
 from mirrorstereo.calib.calibrate import board_object_points
 from mirrorstereo.calib.rig_fit import RigFitError, fit_rig
 from mirrorstereo.calib.simulated import as_designed
@@ -137,3 +137,20 @@ def test_calibration_with_a_rig_fit_round_trips(tmp_path):
     save_calibration(tmp_path / "plain.yaml", plain)
     assert "traced" not in (tmp_path / "plain.yaml").read_text()
     assert load_calibration(tmp_path / "plain.yaml").traced is None
+
+
+@pytest.mark.parametrize("name, bound_pct", [("default", 0.2), ("wide", 0.3)])
+def test_traced_depth_by_distance_on_the_convex_rigs(name, bound_pct):
+    # held-out boards in the working range, signed depth error in three bands of depth, median per band.
+    # Measured: default traced +0.08/-0.07/+0.02 % (pinhole +0.49/-0.16/-0.27 %); wide (thin-prism views)
+    # traced -0.21/+0.05/+0.17 % (pinhole +0.13/+0.13/+0.09 %: its richer model holds in the working range;
+    # `calib-check --rig wide --held-out 24 --held-out-depth 300 1000 --fit-rig`, farthest band: standard
+    # views pinhole -1.07 %, traced -0.07 %; thin-prism views -0.28 % and +0.16 %)
+    rig, calib, _, train, held = calibrated(name, fit_rig=True)
+    pose = left_camera_pose(calib, images(train), [c for _, c in train], BOARD.corners, BOARD.square_mm)
+    found = {model: depth_error_by_distance(calib, pose, images(held), [c for _, c in held], BOARD.corners,
+                                            model=model) for model in ("pinhole", "traced")}
+    traced = np.array([band[2] for band in found["traced"]])
+    assert np.all(np.abs(traced) <= bound_pct), found
+    if name == "default":
+        assert np.abs(traced).max() < np.abs([band[2] for band in found["pinhole"]]).max(), found

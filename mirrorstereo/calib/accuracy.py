@@ -22,9 +22,9 @@ from mirrorstereo.calib.calibrate import (
     detect_board,
     reprojection_rms,
     split_views,
+    view_pose,
 )
 from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
-from mirrorstereo.rig.optics import kabsch
 
 
 def detect_pairs(calib: RigCalibration, frames: list[np.ndarray], pattern: tuple[int, int]):
@@ -71,17 +71,9 @@ def left_camera_pose(calib: RigCalibration, frames: list[np.ndarray], world_corn
 
     Each board is posed in the left view by solvePnP; one rigid fit maps all true corners onto them.
     """
-    objp = board_object_points(corners, square_mm)
-    src, dst = [], []
-    for index, left, _ in detect_pairs(calib, frames, corners):
-        ok, rvec, tvec = cv2.solvePnP(objp, left, calib.left.K, calib.left.dist)
-        if ok:
-            R, _ = cv2.Rodrigues(rvec)
-            dst.append(objp @ R.T + tvec.reshape(1, 3))
-            src.append(world_corners[index])
-    if not src:
-        raise CalibrationError("no board could be posed in the left view")
-    return kabsch(np.concatenate(src), np.concatenate(dst))
+    pairs = detect_pairs(calib, frames, corners)
+    return view_pose(calib.left, [left for _, left, _ in pairs], [world_corners[index] for index, _, _ in pairs],
+                     board_object_points(corners, square_mm))
 
 
 @dataclass(frozen=True)

@@ -350,15 +350,29 @@ def traced_rig(calib: RigCalibration, design: RigSpec, image_points: tuple[list[
     pixels = np.stack([np.stack([p.reshape(-1, 2) for p in per_mirror]) for per_mirror in image_points])
     pixels[..., 0] = w - 1 - pixels[..., 0]  # view (flipped) -> raw columns
     fit = fit_rig(design, pixels, object_points, options)
-    world, left = fit.world_corners(np.asarray(object_points, np.float64)), []
-    for corners in image_points[calib.left.mirror]:
-        ok, rvec, tvec = cv2.solvePnP(object_points, corners, calib.left.K, calib.left.dist)
-        if not ok:
-            raise CalibrationError("a calibration board could not be posed in the left view")
-        R, _ = cv2.Rodrigues(rvec)
-        left.append(object_points @ R.T + tvec.reshape(1, 3))
-    R, t = kabsch(world.reshape(-1, 3), np.concatenate(left))
+    world = fit.world_corners(np.asarray(object_points, np.float64))
+    R, t = view_pose(calib.left, image_points[calib.left.mirror], list(world), object_points)
     return TracedRig(fit.rig, R, t, fit.rms_mrad)
+
+
+def view_pose(view: ViewCalibration, image_points: list[np.ndarray], world_corners: list[np.ndarray],
+              object_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) with X_view = R X_world + t, mm: each board posed in ``view`` by its own intrinsics (solvePnP on
+    its (N, 1, 2) corners), then one rigid fit of the boards' (N, 3) world corners onto those poses.
+
+    Raises:
+        CalibrationError: no board could be posed.
+    """
+    source, target = [], []
+    for corners, world in zip(image_points, world_corners):
+        ok, rvec, tvec = cv2.solvePnP(object_points, corners, view.K, view.dist)
+        if ok:
+            R, _ = cv2.Rodrigues(rvec)
+            target.append(object_points @ R.T + tvec.reshape(1, 3))
+            source.append(world)
+    if not source:
+        raise CalibrationError("no board could be posed in the view")
+    return kabsch(np.concatenate(source), np.concatenate(target))
 
 
 def reprojection_rms(view: ViewCalibration, object_points: np.ndarray, image_points: list[np.ndarray]) -> float:

@@ -28,8 +28,9 @@ from scipy.sparse import lil_matrix
 from scipy.spatial.transform import Rotation
 
 from mirrorstereo.check import MirrorStereoError
-from mirrorstereo.rig.optics import kabsch, undistort_normalised
+from mirrorstereo.rig.optics import kabsch, pixel_rays, reflect
 from mirrorstereo.rig.spec import CameraSpec, MirrorSpec, RigSpec
+from mirrorstereo.sim.raytrace import near_sphere_hit
 
 CAMERA_TERMS = 6  # fx, fy, cx, cy, k1, k2 (k3 stays at the design's: it and the mirrors' curvature trade off)
 MIRROR_TERMS = 4  # sphere centre (3), radius
@@ -91,19 +92,16 @@ def _mirror_vector(mirror: MirrorSpec) -> np.ndarray:
 
 def _reflected_rays(camera: np.ndarray, k3: float, mirror: np.ndarray, uv: np.ndarray):
     """Rays of raw pixels ``uv`` (..., 2) reflected off the sphere ``mirror`` (centre, radius): (origin,
-    direction), each (..., 3), world mm; NaN where the camera ray misses the sphere."""
+    direction), each (..., 3), world mm; NaN where the camera ray misses the sphere. Unlike the simulator's
+    :func:`~mirrorstereo.sim.raytrace.intersect_mirror` it does not clip to the cap: a fit in progress may
+    move a corner's hit past the rim, and its residual must stay smooth."""
     fx, fy, cx, cy, k1, k2 = camera
-    xy = undistort_normalised(np.stack([(uv[..., 0] - cx) / fx, (uv[..., 1] - cy) / fy], axis=-1), (k1, k2, k3))
-    d = np.concatenate([xy, np.ones_like(xy[..., :1])], axis=-1)
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    d = pixel_rays(uv, K, (k1, k2, k3))
     centre, radius = mirror[:3], mirror[3]
-    b = -(d @ centre)
-    disc = b * b - (centre @ centre - radius * radius)
-    with np.errstate(invalid="ignore"):
-        t = -b - np.sqrt(disc)  # the near side: the convex face toward the camera
-    point = t[..., None] * d
-    normal = (point - centre) / radius
-    return point, d - 2.0 * np.sum(d * normal, axis=-1, keepdims=True) * normal
+    t = near_sphere_hit(np.zeros_like(d), d, centre, radius)
+    point = np.where(np.isfinite(t), t, np.nan)[..., None] * d
+    return point, reflect(d, (point - centre) / radius)
 
 
 def _angles(params: np.ndarray, k3: float, pixels: np.ndarray, object_points: np.ndarray) -> np.ndarray:

@@ -41,7 +41,7 @@ from mirrorstereo.match import Disparity, MatcherConfig, fill_holes, match
 from mirrorstereo.match.texture import textured, view_data, window_inside
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
 from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects
-from mirrorstereo.recon.traced import traced_points_at
+from mirrorstereo.recon.traced import check_fit
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.segment import WatershedConfig, segment_objects
@@ -143,8 +143,8 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         ConfigError: ``mirror`` without a convex rig, ``traced`` without a rig fit.
     """
     _check_frame(frame_bgr, calib, "frame_bgr")
-    if depth_model == "traced" and calib.traced is None:  # before any work, not after the matching
-        traced_points_at(calib, np.zeros((0, 2)), np.zeros(0))  # raises the ConfigError naming --fit-rig
+    if depth_model == "traced":
+        check_fit(calib)  # before any work, not after the matching
     if background_frame_bgr is not None:
         _check_frame(background_frame_bgr, calib, "background_frame_bgr")
     timings: dict[str, float] = {}

@@ -50,14 +50,14 @@ def raw_pixels(calib: RigCalibration, view: ViewCalibration, rectified_px: np.nd
     P = view.P_rect
     xy = np.stack([(rectified_px[:, 0] - P[0, 2]) / P[0, 0], (rectified_px[:, 1] - P[1, 2]) / P[1, 1]], axis=1)
     rays = np.concatenate([xy, np.ones((len(xy), 1))], axis=1) @ view.R_rect  # R_rect^T applied to each row
-    rvec, _ = cv2.Rodrigues(np.eye(3))
-    uv, _ = cv2.projectPoints(rays.reshape(-1, 1, 3), rvec, np.zeros(3), view.K, view.dist)
+    uv, _ = cv2.projectPoints(rays.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), view.K, view.dist)
     uv = uv.reshape(-1, 2)
     uv[:, 0] = calib.frame_size[0] - 1 - uv[:, 0]
     return uv
 
 
-def _check_fit(calib: RigCalibration) -> None:
+def check_fit(calib: RigCalibration) -> None:
+    """Raise ConfigError unless ``calib`` has a rig fit (the traced model's geometry)."""
     if calib.traced is None:
         raise ConfigError("depth model 'traced' needs a calibration with a rig fit (mirrorstereo calibrate "
                           "--fit-rig RIG)")
@@ -82,7 +82,7 @@ def traced_points_at(calib: RigCalibration, left_px: np.ndarray, true_disparity_
     Raises:
         ConfigError: the calibration has no rig fit.
     """
-    _check_fit(calib)
+    check_fit(calib)
     left_px = np.asarray(left_px, dtype=np.float64)
     # the right view's P_rect holds the disparity offset: its pixel u - d_matched has x = (u - cx - d) / f
     right_px = np.stack([left_px[:, 0] - true_disparity_px + calib.disparity_offset_px, left_px[:, 1]], axis=1)
@@ -98,7 +98,7 @@ def ray_tables(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray, np.ndarra
         (left origin, left direction, right origin, right direction), each (H, W, 3) float64, world mm
         (H, W the rectified size); NaN where a pixel's ray misses its own mirror.
     """
-    _check_fit(calib)
+    check_fit(calib)
     width, height = calib.rectified_size
     u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     px = np.stack([u.ravel(), v.ravel()], axis=1)
@@ -126,7 +126,7 @@ def traced_points(true_disparity_px: np.ndarray, calib: RigCalibration) -> np.nd
     Raises:
         ConfigError: the calibration has no rig fit. ShapeError: not the rectified size.
     """
-    _check_fit(calib)
+    check_fit(calib)
     width, height = calib.rectified_size
     check_shape(true_disparity_px, (height, width), "true_disparity_px (the calibration's rectified size)")
     left_o, left_d, right_o, right_d = ray_tables(calib)

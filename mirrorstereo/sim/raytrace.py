@@ -19,6 +19,14 @@ from mirrorstereo.rig.optics import pixel_rays, reflect
 from mirrorstereo.rig.spec import MirrorSpec, RigSpec
 
 
+def near_sphere_hit(o: np.ndarray, d: np.ndarray, centre: np.ndarray, radius_mm: float) -> np.ndarray:
+    """Ray parameter of the near (convex, outer) hit of unit rays (o, d) (..., 3) with a sphere; inf for a miss."""
+    oc = o - centre
+    b = np.sum(oc * d, axis=-1)
+    disc = b * b - (np.sum(oc * oc, axis=-1) - radius_mm**2)
+    return np.where(disc >= 0, -b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
+
+
 def intersect_mirror(mirror: MirrorSpec, side: int, o: np.ndarray, d: np.ndarray):
     """Hit of rays (o, d) (N, 3) with one mirror cap, clipped to its half-space ``side * x > 0``.
 
@@ -35,12 +43,7 @@ def intersect_mirror(mirror: MirrorSpec, side: int, o: np.ndarray, d: np.ndarray
         axis_point = vertex
     else:
         centre = mirror.centre_mm
-        oc = o - centre
-        b = np.sum(oc * d, axis=1)
-        c = np.sum(oc * oc, axis=1) - mirror.radius_mm**2
-        disc = b * b - c
-        t = -b - np.sqrt(np.maximum(disc, 0.0))  # the near (convex, outer) side of the sphere
-        t = np.where(disc >= 0, t, np.inf)
+        t = near_sphere_hit(o, d, centre, mirror.radius_mm)
         normal = None
         axis_point = centre
     t = np.where(np.isfinite(t) & (t > 1e-9), t, np.inf)

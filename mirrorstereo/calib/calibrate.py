@@ -349,10 +349,15 @@ def traced_rig(calib: RigCalibration, design: RigSpec, image_points: tuple[list[
     w = calib.frame_size[0]
     pixels = np.stack([np.stack([p.reshape(-1, 2) for p in per_mirror]) for per_mirror in image_points])
     pixels[..., 0] = w - 1 - pixels[..., 0]  # view (flipped) -> raw columns
-    fit = fit_rig(design, pixels, object_points, options)
+    fit = fit_rig(design, pixels, object_points, corner_noise_mrad(calib), options)
     world = fit.world_corners(np.asarray(object_points, np.float64))
     R, t = view_pose(calib.left, image_points[calib.left.mirror], list(world), object_points)
     return TracedRig(fit.rig, R, t, fit.rms_mrad)
+
+
+def corner_noise_mrad(calib: RigCalibration) -> float:
+    """The corners' noise as a ray angle, mrad: the views' RMS reprojection error over their focal lengths."""
+    return 1e3 * float(np.mean([view.rms_px / view.K[0, 0] for view in calib.views()]))
 
 
 def view_pose(view: ViewCalibration, image_points: list[np.ndarray], world_corners: list[np.ndarray],

@@ -52,13 +52,15 @@ class RigFitOptions:
             off, radii +-26 mm, at the same residual), so the camera comes from its own calibration
             (boards seen directly, without the mirrors) in the rig file.
         max_evaluations: residual evaluations per stage.
-        max_rms_mrad: a fit whose RMS ray angle exceeds this is refused, mrad (the boards' corner noise
-            alone gives about 0.2 on the default rig; fits stuck in a wrong minimum give 2 and more).
+        max_rms_ratio: a fit whose RMS ray angle exceeds this many times the corners' noise (``noise_mrad``
+            of :func:`fit_rig`) is refused. Converged fits: 0.69 (default rig) and 0.71 (wide) times the
+            views' own calibration residual; fits stuck in a wrong minimum from designs 2-3 times the
+            tolerances off: 1.7 (0.45 mrad) and above.
     """
 
     refine_camera: bool = False
     max_evaluations: int = 300
-    max_rms_mrad: float = 0.6
+    max_rms_ratio: float = 1.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,7 +149,7 @@ def _initial_boards(camera: np.ndarray, k3: float, mirrors: np.ndarray, pixels: 
     return np.array(poses)
 
 
-def fit_rig(design: RigSpec, pixels: np.ndarray, object_points: np.ndarray,
+def fit_rig(design: RigSpec, pixels: np.ndarray, object_points: np.ndarray, noise_mrad: float,
             options: RigFitOptions = RigFitOptions()) -> RigFit:
     """Fit the camera, both mirrors and the boards' poses to board corners seen through both mirrors.
 
@@ -155,14 +157,18 @@ def fit_rig(design: RigSpec, pixels: np.ndarray, object_points: np.ndarray,
         design: the rig as designed (the starting point; its apertures, edge distance and names are kept).
         pixels: (2, B, N, 2) raw camera pixels of the N corners of B boards through mirror 0 and mirror 1.
         object_points: (N, 3) the corners in the board's frame, mm (z = 0).
+        noise_mrad: the corners' noise as a ray angle, mrad: the views' own calibration residual, RMS px
+            over focal length px (:func:`~mirrorstereo.calib.calibrate.corner_noise_mrad`); a converged
+            fit stays below it, so ``options.max_rms_ratio`` times it bounds what is accepted.
         options: see :class:`RigFitOptions`.
 
     Returns:
         :class:`RigFit`.
 
     Raises:
-        RigFitError: the fit's RMS ray angle exceeds ``options.max_rms_mrad``, or a mirror became planar or
-            concave, or the camera's ray misses a mirror for most corners.
+        RigFitError: the fit's RMS ray angle exceeds ``options.max_rms_ratio * noise_mrad``, or the fit left
+            an unphysical rig (a mirror on the wrong side, an aperture wider than its sphere), or the design
+            has a planar mirror.
     """
     pixels = np.asarray(pixels, dtype=np.float64)
     object_points = np.asarray(object_points, dtype=np.float64)
@@ -199,9 +205,11 @@ def fit_rig(design: RigSpec, pixels: np.ndarray, object_points: np.ndarray,
     if options.refine_camera:
         params = solve(params, slice(0, None))
     rms = float(np.sqrt(np.mean(_angles(params, k3, pixels, object_points) ** 2))) * 1e3
-    if not rms <= options.max_rms_mrad:
-        raise RigFitError(f"rig fit of {design.name!r} did not converge: RMS ray angle {rms:.2f} mrad > "
-                          f"{options.max_rms_mrad} (is the rig file's design within a few mm of the rig?)")
+    limit = options.max_rms_ratio * noise_mrad
+    if not rms <= limit:
+        raise RigFitError(f"rig fit of {design.name!r} did not converge: RMS ray angle {rms:.2f} mrad, above "
+                          f"{options.max_rms_ratio} x the corners' {noise_mrad:.2f} mrad (is the rig file's design "
+                          f"within a few mm of the rig?)")
     fitted = _fitted_rig(design, params, k3)
     poses = params[first_board:].reshape(-1, BOARD_TERMS)
     return RigFit(fitted, Rotation.from_rotvec(poses[:, :3]).as_matrix(), poses[:, 3:].copy(), rms)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mirrorstereo.calib.accuracy import depth_error_by_distance, detect_pairs, left_camera_pose, rectify_points
-from mirrorstereo.calib.calibrate import board_object_points
+from mirrorstereo.calib.calibrate import board_object_points, corner_noise_mrad
 from mirrorstereo.calib.rig_fit import RigFitError, fit_rig
 from mirrorstereo.calib.simulated import as_designed
 from mirrorstereo.check import ConfigError
@@ -74,7 +74,7 @@ def test_rig_fit_holds_depth_beyond_the_boards():
     assert np.max(np.abs(error["design"])) > 0.02, error["design"]
     assert np.max(np.abs(error["fit"])) <= 0.004, error["fit"]
     assert np.max(np.abs(error["truth"])) <= 0.004, error["truth"]  # the harness: true rig, same corners
-    assert calib.traced.rms_mrad < 0.3
+    assert calib.traced.rms_mrad < corner_noise_mrad(calib)  # converged: below the corners' own noise
 
 
 def test_traced_points_of_held_out_corners_match_the_truth():
@@ -101,20 +101,23 @@ def test_traced_points_of_held_out_corners_match_the_truth():
     assert np.isclose(depth[v, u], expected[0, 2], rtol=1e-6) and np.isnan(depth).sum() == depth.size - 1
 
 
-def test_a_design_far_from_the_rig_is_refused():
+@pytest.mark.parametrize("scale, boards", [(3.0, 20), (6.0, 8)])
+def test_a_design_far_from_the_rig_is_refused(scale, boards):
+    # 3x the tolerances (design seed 0, the 20 boards): the fit stalls in a wrong minimum at 0.45 mrad, 1.7x the
+    # corners' noise (converged fits: 0.7x), which an absolute bound of 0.6 mrad let through
     calib, _ = fitted()
     rig, _, _, train, _ = calibrated("default")
-    pixels, _ = _raw_corners(calib, images(train[:8]))
+    pixels, _ = _raw_corners(calib, images(train[:boards]))
     with pytest.raises(RigFitError, match="did not converge"):
-        fit_rig(as_designed(rig, seed=0, scale=6.0), pixels, OBJECT_POINTS)
+        fit_rig(as_designed(rig, seed=0, scale=scale), pixels, OBJECT_POINTS, corner_noise_mrad(calib))
 
 
 def test_planar_rig_and_bad_shapes_are_refused():
     planar = shipped_rig("planar")
     with pytest.raises(RigFitError, match="planar"):
-        fit_rig(planar, np.zeros((2, 3, len(OBJECT_POINTS), 2)), OBJECT_POINTS)
+        fit_rig(planar, np.zeros((2, 3, len(OBJECT_POINTS), 2)), OBJECT_POINTS, 0.2)
     with pytest.raises(ValueError, match="expected"):
-        fit_rig(shipped_rig("default"), np.zeros((3, len(OBJECT_POINTS), 2)), OBJECT_POINTS)
+        fit_rig(shipped_rig("default"), np.zeros((3, len(OBJECT_POINTS), 2)), OBJECT_POINTS, 0.2)
 
 
 def test_traced_needs_a_rig_fit():

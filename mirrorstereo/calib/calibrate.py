@@ -23,6 +23,7 @@ from mirrorstereo.check import InputError, MirrorStereoError
 from mirrorstereo.rig.calibration import RigCalibration, TracedRig, ViewCalibration
 from mirrorstereo.rig.optics import kabsch
 from mirrorstereo.rig.spec import RigSpec
+from mirrorstereo.rig.virtual import virtual_cameras
 
 MODEL_FLAGS = {
     "standard": 0,  # k1 k2 p1 p2 k3
@@ -349,7 +350,14 @@ def traced_rig(calib: RigCalibration, design: RigSpec, image_points: tuple[list[
     w = calib.frame_size[0]
     pixels = np.stack([np.stack([p.reshape(-1, 2) for p in per_mirror]) for per_mirror in image_points])
     pixels[..., 0] = w - 1 - pixels[..., 0]  # view (flipped) -> raw columns
-    fit = fit_rig(design, pixels, object_points, corner_noise_mrad(calib), options)
+    # a second start: the boards as the left view's own calibration poses them, carried into the world by the
+    # design's paraxial virtual camera of that mirror (it converges from some designs where triangulating with
+    # the design's rays stalls, and the other way round)
+    camera = virtual_cameras(design)[calib.left.mirror]
+    posed = [left @ camera.R + camera.centre_mm for left in
+             _posed_corners(calib.left, image_points[calib.left.mirror], object_points)]
+    starts = (np.stack(posed),) if len(posed) == pixels.shape[1] else ()
+    fit = fit_rig(design, pixels, object_points, corner_noise_mrad(calib), options, board_starts=starts)
     world = fit.world_corners(np.asarray(object_points, np.float64))
     R, t = view_pose(calib.left, image_points[calib.left.mirror], list(world), object_points)
     return TracedRig(fit.rig, R, t, fit.rms_mrad)
@@ -358,6 +366,19 @@ def traced_rig(calib: RigCalibration, design: RigSpec, image_points: tuple[list[
 def corner_noise_mrad(calib: RigCalibration) -> float:
     """The corners' noise as a ray angle, mrad: the views' RMS reprojection error over their focal lengths."""
     return 1e3 * float(np.mean([view.rms_px / view.K[0, 0] for view in calib.views()]))
+
+
+def _posed_corners(view: ViewCalibration, image_points: list[np.ndarray], object_points: np.ndarray
+                   ) -> list[np.ndarray]:
+    """Each board's (N, 3) corners in ``view``'s camera frame, mm, posed by solvePnP with its intrinsics (boards
+    that cannot be posed are left out)."""
+    out = []
+    for corners in image_points:
+        ok, rvec, tvec = cv2.solvePnP(object_points, corners, view.K, view.dist)
+        if ok:
+            R, _ = cv2.Rodrigues(rvec)
+            out.append(object_points @ R.T + tvec.reshape(1, 3))
+    return out
 
 
 def view_pose(view: ViewCalibration, image_points: list[np.ndarray], world_corners: list[np.ndarray],
@@ -370,10 +391,9 @@ def view_pose(view: ViewCalibration, image_points: list[np.ndarray], world_corne
     """
     source, target = [], []
     for corners, world in zip(image_points, world_corners):
-        ok, rvec, tvec = cv2.solvePnP(object_points, corners, view.K, view.dist)
-        if ok:
-            R, _ = cv2.Rodrigues(rvec)
-            target.append(object_points @ R.T + tvec.reshape(1, 3))
+        posed = _posed_corners(view, [corners], object_points)
+        if posed:
+            target += posed
             source.append(world)
     if not source:
         raise CalibrationError("no board could be posed in the view")

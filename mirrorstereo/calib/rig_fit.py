@@ -12,14 +12,17 @@ corner, rad (the component perpendicular to the ray over the distance). Unlike a
 needs no forward projection through the sphere (which has no closed form), and unlike a board-plane
 intersection it stays finite for any parameters.
 
-The fit is local: it converges from a design within a few mm and a few percent of the rig (tested with
-1-2 mm on the mirrors, 2 % on their radius and 1 % and 2 px on the camera), and a fit that has not
-converged is refused (its residual is several times the boards' own noise), never used.
+The fit is local. On the default rig, from designs off by :data:`~mirrorstereo.calib.simulated.DESIGN_TOLERANCE`
+(2 mm on each mirror's centre, 2 % on its radius, the camera as its own calibration knows it) five of five
+converge, at twice and three times that three of five each (with the second start that
+:func:`~mirrorstereo.calib.calibrate.traced_rig` adds). A fit that has not converged is refused (its residual
+is well above the corners' own noise), never used.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,22 +138,25 @@ def _sparsity(boards: int, corners: int) -> lil_matrix:
     return A
 
 
-def _initial_boards(camera: np.ndarray, k3: float, mirrors: np.ndarray, pixels: np.ndarray,
-                    object_points: np.ndarray) -> np.ndarray:
-    """(B, 6) board poses from the design: each corner triangulated from its two rays, one rigid fit per board."""
+def _triangulated_boards(camera: np.ndarray, k3: float, mirrors: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """(B, N, 3) world corners of the boards under the design: each corner triangulated from its two rays."""
     from mirrorstereo.recon.traced import triangulate_rays
 
     rays = [_reflected_rays(camera, k3, mirrors[i], pixels[i].reshape(-1, 2)) for i in range(2)]
-    points = triangulate_rays(*rays[0], *rays[1]).reshape(pixels.shape[1], -1, 3)
+    return triangulate_rays(*rays[0], *rays[1]).reshape(pixels.shape[1], -1, 3)
+
+
+def _board_poses(corners: np.ndarray, object_points: np.ndarray) -> np.ndarray:
+    """(B, 6) board poses (rotation vector, translation) from (B, N, 3) world corners: one rigid fit per board."""
     poses = []
-    for board in points:
+    for board in corners:
         R, t = kabsch(object_points, board)
         poses.append(np.concatenate([Rotation.from_matrix(R).as_rotvec(), t]))
     return np.array(poses)
 
 
 def fit_rig(design: RigSpec, pixels: np.ndarray, object_points: np.ndarray, noise_mrad: float,
-            options: RigFitOptions = RigFitOptions()) -> RigFit:
+            options: RigFitOptions = RigFitOptions(), board_starts: tuple[np.ndarray, ...] = ()) -> RigFit:
     """Fit the camera, both mirrors and the boards' poses to board corners seen through both mirrors.
 
     Args:
@@ -161,6 +167,11 @@ def fit_rig(design: RigSpec, pixels: np.ndarray, object_points: np.ndarray, nois
             over focal length px (:func:`~mirrorstereo.calib.calibrate.corner_noise_mrad`); a converged
             fit stays below it, so ``options.max_rms_ratio`` times it bounds what is accepted.
         options: see :class:`RigFitOptions`.
+        board_starts: more starting points, each (B, N, 3) world corners of the boards, mm (e.g. the views'
+            own calibration of the boards carried into the world by the design's virtual camera:
+            :func:`~mirrorstereo.calib.calibrate.traced_rig`). The first start triangulates the corners with
+            the design's rays; the others are tried in turn while no start has converged (from designs 2-3
+            times the tolerances off, each converges where the other stalls in about half the cases).
 
     Returns:
         :class:`RigFit`.
@@ -180,7 +191,6 @@ def fit_rig(design: RigSpec, pixels: np.ndarray, object_points: np.ndarray, nois
     k3 = design.camera.distortion[2]
     camera = _camera_vector(design.camera)
     mirrors = np.stack([_mirror_vector(m) for m in design.mirrors])
-    boards = _initial_boards(camera, k3, mirrors, pixels, object_points)
     count = pixels.shape[1]
     A = _sparsity(count, pixels.shape[2])
     first_board = CAMERA_TERMS + 2 * MIRROR_TERMS
@@ -197,19 +207,29 @@ def fit_rig(design: RigSpec, pixels: np.ndarray, object_points: np.ndarray, nois
         out[free] = sol.x
         return out
 
-    # stages, each from the last: the boards under the design; the mirrors and the boards; everything
-    # (the camera and the mirrors together from the design slide into a wrong minimum more often)
-    params = np.concatenate([camera, mirrors.ravel(), boards.ravel()])
-    params = solve(params, slice(first_board, None))
-    params = solve(params, slice(CAMERA_TERMS, None))
-    if options.refine_camera:
-        params = solve(params, slice(0, None))
-    rms = float(np.sqrt(np.mean(_angles(params, k3, pixels, object_points) ** 2))) * 1e3
+    def stages(boards: np.ndarray) -> tuple[np.ndarray, float]:
+        # each from the last: the boards under the design; the mirrors and the boards; everything (the
+        # camera and the mirrors together from the design slide into a wrong minimum more often)
+        params = np.concatenate([camera, mirrors.ravel(), boards.ravel()])
+        params = solve(params, slice(first_board, None))
+        params = solve(params, slice(CAMERA_TERMS, None))
+        if options.refine_camera:
+            params = solve(params, slice(0, None))
+        return params, float(np.sqrt(np.mean(_angles(params, k3, pixels, object_points) ** 2))) * 1e3
+
     limit = options.max_rms_ratio * noise_mrad
+    starts = [_triangulated_boards(camera, k3, mirrors, pixels)] + [np.asarray(s, np.float64) for s in board_starts]
+    best = (None, math.inf)
+    for corners in starts:
+        params, rms = stages(_board_poses(corners, object_points))
+        best = min(best, (params, rms), key=lambda pair: pair[1])
+        if rms <= limit:
+            break
+    params, rms = best
     if not rms <= limit:
         raise RigFitError(f"rig fit of {design.name!r} did not converge: RMS ray angle {rms:.2f} mrad, above "
-                          f"{options.max_rms_ratio} x the corners' {noise_mrad:.2f} mrad (is the rig file's design "
-                          f"within a few mm of the rig?)")
+                          f"{options.max_rms_ratio} x the corners' {noise_mrad:.2f} mrad, from {len(starts)} "
+                          f"start(s) (is the rig file's design within a few mm of the rig?)")
     fitted = _fitted_rig(design, params, k3)
     poses = params[first_board:].reshape(-1, BOARD_TERMS)
     return RigFit(fitted, Rotation.from_rotvec(poses[:, :3]).as_matrix(), poses[:, 3:].copy(), rms)

@@ -63,7 +63,8 @@ def as_designed(rig: RigSpec, seed: int = 0, scale: float = 1.0) -> RigSpec:
     camera = rig.camera
     focal = 1.0 + rng.uniform(-tol["focal"], tol["focal"], 2)
     pp = np.asarray(camera.principal_point_px) + rng.uniform(-tol["principal_px"], tol["principal_px"], 2)
-    camera = dataclasses.replace(camera, pixel_size_mm=tuple(float(s) for s in np.asarray(camera.pixel_size_mm) / focal),
+    pixel_size = np.asarray(camera.pixel_size_mm) / focal
+    camera = dataclasses.replace(camera, pixel_size_mm=tuple(float(s) for s in pixel_size),
                                  principal_point_px=tuple(float(c) for c in pp))
     mirrors = []
     for mirror in rig.mirrors:

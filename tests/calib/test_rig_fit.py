@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mirrorstereo.calib.accuracy import depth_error_by_distance, detect_pairs, left_camera_pose, rectify_points
-from mirrorstereo.calib.calibrate import board_object_points, corner_noise_mrad
+from mirrorstereo.calib.calibrate import board_object_points, corner_noise_mrad, traced_rig
 from mirrorstereo.calib.rig_fit import RigFitError, fit_rig
 from mirrorstereo.calib.simulated import as_designed
 from mirrorstereo.check import ConfigError
@@ -97,7 +97,8 @@ def test_traced_points_of_held_out_corners_match_the_truth():
     disparity = np.full(calib.rectified_size[::-1], np.nan, np.float32)
     disparity[v, u] = true_disparity[0] - calib.disparity_offset_px
     depth = depth_from_disparity(disparity, np.isfinite(disparity), calib, "traced")
-    expected = traced_points_at(calib, np.array([[u, v]], float), np.array([disparity[v, u] + calib.disparity_offset_px]))
+    true_px = np.array([disparity[v, u] + calib.disparity_offset_px])
+    expected = traced_points_at(calib, np.array([[u, v]], float), true_px)
     assert np.isclose(depth[v, u], expected[0, 2], rtol=1e-6) and np.isnan(depth).sum() == depth.size - 1
 
 
@@ -110,6 +111,20 @@ def test_a_design_far_from_the_rig_is_refused(scale, boards):
     pixels, _ = _raw_corners(calib, images(train[:boards]))
     with pytest.raises(RigFitError, match="did not converge"):
         fit_rig(as_designed(rig, seed=0, scale=scale), pixels, OBJECT_POINTS, corner_noise_mrad(calib))
+
+
+def test_a_second_start_converges_where_the_first_stalls():
+    # the same stalled design through the calibrate stage: the boards as the left view's own calibration poses
+    # them, carried into the world by the design's virtual camera, are a second start, and it converges
+    calib, _ = fitted()
+    rig, _, _, train, _ = calibrated("default")
+    pairs = detect_pairs(calib, images(train), BOARD.corners)
+    image_points = [None, None]
+    image_points[calib.left.mirror] = [p[1] for p in pairs]
+    image_points[calib.right.mirror] = [p[2] for p in pairs]
+    design = as_designed(rig, seed=0, scale=3.0)
+    traced = traced_rig(calib, design, tuple(image_points), OBJECT_POINTS.astype(np.float32))
+    assert traced.rms_mrad < corner_noise_mrad(calib)
 
 
 def test_planar_rig_and_bad_shapes_are_refused():

@@ -54,7 +54,9 @@ class RigFitOptions:
             and distance (fits from three designs 0.5 % and 1 px off, default rig, 20 boards: fx 0.1-0.8 %
             off, radii +-26 mm, at the same residual), so the camera comes from its own calibration
             (boards seen directly, without the mirrors) in the rig file.
-        max_evaluations: residual evaluations per stage.
+        max_evaluations: residual evaluations per stage. The boards leave a shallow valley (the mirrors'
+            radii and distances trade off): after about 30 the residual changes by 0.1 % while the radii
+            creep on by a few mm; 100 stop a stalled start three times sooner than 300 did.
         max_rms_ratio: a fit whose RMS ray angle exceeds this many times the corners' noise (``noise_mrad``
             of :func:`fit_rig`) is refused. Converged fits: 0.69 (default rig) and 0.71 (wide) times the
             views' own calibration residual; fits stuck in a wrong minimum from designs 2-3 times the
@@ -62,7 +64,7 @@ class RigFitOptions:
     """
 
     refine_camera: bool = False
-    max_evaluations: int = 300
+    max_evaluations: int = 100
     max_rms_ratio: float = 1.25
 
 

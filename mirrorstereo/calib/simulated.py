@@ -88,6 +88,7 @@ def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 
     """
     from mirrorstereo.calib import CalibrationOptions, calibrate_frames
     from mirrorstereo.calib.accuracy import left_camera_pose
+    from mirrorstereo.calib.rig_fit import RigFitOptions
     from mirrorstereo.sim.board import BoardSpec, render_boards
 
     model = model or CALIBRATION_MODEL.get(rig.name, "standard")
@@ -97,7 +98,7 @@ def simulated_calibration(rig: RigSpec, model: str | None = None, boards: int = 
     if depth_range_mm is not None:  # absent from the key by default: earlier caches stay valid
         inputs["depth_range_mm"] = [float(v) for v in depth_range_mm]
     if fit_rig:
-        inputs["fit_rig"] = {"design_seed": seed, "tolerance": DESIGN_TOLERANCE}
+        inputs["fit_rig"] = {"design_seed": seed, "tolerance": DESIGN_TOLERANCE, "options": to_mapping(RigFitOptions())}
     key = json.dumps(inputs, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:12]
     path = cache_dir() / f"{rig.name}-{model}-{digest}.yaml"

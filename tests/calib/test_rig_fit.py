@@ -68,9 +68,9 @@ def test_rig_fit_holds_depth_beyond_the_boards():
     assert len(index) >= 6
     error = {name: _per_board_range_error(r, pixels, world) for name, r in
              (("fit", calib.traced.rig), ("design", design), ("truth", rig))}
-    # the design alone is off by percents (seed 1: 3.5 % median, 9 % worst board); the fit brings every held-out
-    # board, out to 1000 mm, within 0.4 % (measured on 24 boards: 0.30 % worst; the true rig 0.22 %, the
-    # corners' own noise)
+    # per-board median error of the corners' distances, these 8 boards: the design alone 4.3 % median, 9.8 %
+    # worst; the fit 0.07 %, 0.24 % worst; the true rig 0.05 %, 0.12 % worst (the corners' own noise). On 24
+    # boards of another seed (a throwaway script) the fit's worst was 0.30 %, the true rig's 0.22 %: hence 0.4 %
     assert np.max(np.abs(error["design"])) > 0.02, error["design"]
     assert np.max(np.abs(error["fit"])) <= 0.004, error["fit"]
     assert np.max(np.abs(error["truth"])) <= 0.004, error["truth"]  # the harness: true rig, same corners
@@ -160,10 +160,10 @@ def test_calibration_with_a_rig_fit_round_trips(tmp_path):
 @pytest.mark.parametrize("name, bound_pct", [("default", 0.2), ("wide", 0.3)])
 def test_traced_depth_by_distance_on_the_convex_rigs(name, bound_pct):
     # held-out boards in the working range, signed depth error in three bands of depth, median per band.
-    # Measured: default traced +0.08/-0.07/+0.02 % (pinhole +0.49/-0.16/-0.27 %); wide (thin-prism views)
-    # traced -0.21/+0.05/+0.17 % (pinhole +0.13/+0.13/+0.09 %: its richer model holds in the working range;
+    # Measured: default traced +0.06/-0.08/+0.03 % (pinhole +0.49/-0.16/-0.27 %); wide (thin-prism views)
+    # traced -0.17/+0.06/+0.14 % (pinhole +0.13/+0.13/+0.09 %: its richer model holds in the working range;
     # `calib-check --rig wide --held-out 24 --held-out-depth 300 1000 --fit-rig`, farthest band: standard
-    # views pinhole -1.07 %, traced -0.07 %; thin-prism views -0.28 % and +0.16 %)
+    # views pinhole -1.07 %, traced -0.10 %; thin-prism views -0.28 % and +0.13 %)
     rig, calib, _, train, held = calibrated(name, fit_rig=True)
     pose = left_camera_pose(calib, images(train), [c for _, c in train], BOARD.corners, BOARD.square_mm)
     found = {model: depth_error_by_distance(calib, pose, images(held), [c for _, c in held], BOARD.corners,

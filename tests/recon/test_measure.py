@@ -253,10 +253,10 @@ def test_rendered_objects_depth_distance_area_volume():
         assert r.errors["mirror"]["distance"] < -0.25  # always too near, by at least a quarter
     # the rig fit's rays (traced): the pinhole model's depth drifts with distance from the boards' depths
     # (mirrorstereo calib-check --held-out-depth), the physical rig's does not. Seeds 0-9: depth median
-    # 0.19 %, 30/30 within 1 %, worst 0.34 % (development seeds 100-129: 90/90, worst 0.40 %); distance
-    # median 0.2 %, worst 0.7 %; volume median 1.8 %, 28/30 within 5 %, worst 8.7 % (pinhole: 3.0 %, 21/30);
-    # area as the pinhole's (median 4.3 %, 17/30: the matcher's depth on the faces, not the geometry).
-    # Seeds 0 and 1: depth worst 0.25 %, distance worst 0.31 %, volume median 2.3 %, worst 3.8 %.
+    # 0.19 %, 30/30 within 1 %, worst 0.34 % (development seeds 100-129: 90/90, worst 0.41 %); distance
+    # median 0.2 %, worst 0.7 %; volume median 1.7 %, 28/30 within 5 %, worst 8.8 % (pinhole: 3.0 %, 21/30);
+    # area as the pinhole's (median 4.4 %, 17/30: the matcher's depth on the faces, not the geometry).
+    # Seeds 0 and 1: depth worst 0.25 %, distance worst 0.31 %, volume median 2.4 %, worst 3.8 %.
     traced = {q: np.abs([r.errors["traced"][q] for r in rows]) for q in ("distance", "area", "volume")}
     traced["depth"] = np.abs([r.depth["traced"] for r in rows])
     assert traced["depth"].max() <= 0.005, traced["depth"]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -89,20 +90,29 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     """
     path = Path(path)
     _check_parent(path)
+    tmp_path = None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix or ".tmp",
-                                   dir=path.parent)
-    except OSError as err:
-        raise InputError(f"{path}: cannot write there ({err.strerror or err.__class__.__name__})") from None
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
+        # the name is known before the file exists, so that an interrupt (Ctrl-C) arriving while the file is
+        # being created still leaves a name for the cleanup below (tempfile.mkstemp returns it only after the
+        # file exists: an interrupt in between left a stray temporary file)
+        for _ in range(100):
+            tmp_path = path.parent / f".{path.name}.{secrets.token_hex(4)}{suffix or path.suffix or '.tmp'}"
+            try:
+                os.close(os.open(tmp_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+                break
+            except FileExistsError:  # another writer's file: never ours to remove
+                tmp_path = None
+            except OSError as err:
+                tmp_path = None
+                raise InputError(f"{path}: cannot write there ({err.strerror or err.__class__.__name__})") from None
+        else:
+            raise InputError(f"{path}: cannot write there (no free temporary name beside it)")
         yield tmp_path
-        # mkstemp creates the file private (0600); give it the permissions a plain open() would
+        # the file was created private (0600); give it the permissions a plain open() would
         os.chmod(tmp_path, 0o666 & ~_umask())
         os.replace(tmp_path, path)
     finally:
-        if tmp_path.exists():
+        if tmp_path is not None and tmp_path.exists():
             tmp_path.unlink()
 
 

@@ -172,3 +172,20 @@ def test_traced_depth_by_distance_on_the_convex_rigs(name, bound_pct):
     assert np.all(np.abs(traced) <= bound_pct), found
     if name == "default":
         assert np.abs(traced).max() < np.abs([band[2] for band in found["pinhole"]]).max(), found
+
+
+def test_raw_pixels_agree_with_the_rectification_maps():
+    # recon.traced maps rectified pixels back to raw pixels with OpenCV (no torch on the edge path); the
+    # rectifier's maps come from the torch model: the two must name the same raw pixel
+    from mirrorstereo.rectify import rectification_maps
+    from mirrorstereo.recon.traced import raw_pixels
+
+    calib, _ = fitted()
+    w, h = calib.rectified_size
+    for view, (map_x, map_y) in zip(calib.views(), rectification_maps(calib, own_half=False)):
+        v, u = np.mgrid[0:h:7, 0:w:7]
+        found = raw_pixels(calib, view, np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64))
+        expected = np.stack([map_x[v, u].ravel(), map_y[v, u].ravel()], axis=1)
+        inside = (expected[:, 0] >= 0) & (expected[:, 1] >= 0)
+        assert inside.sum() > 1000
+        np.testing.assert_allclose(found[inside], expected[inside], atol=1e-3)  # float32 maps

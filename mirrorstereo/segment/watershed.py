@@ -13,7 +13,10 @@ Holes of the matcher are filled with the farther of their row neighbours
 (:func:`~mirrorstereo.match.fill_scanline_background`, with the background surface closing each row's
 ends): most holes are occlusions next to an object's left edge, which lie on the background. A filled
 hole never seeds an object, and next to an object it seeds nothing: an object's own left limb, which
-the right view cannot see, is such a hole and is left to the flooding.
+the right view cannot see, is such a hole and is left to the flooding. The exception is the band of
+background the object hides from the right view, whose width the disparities at a hole run's ends give
+(:func:`_occlusion_band`): it seeds background up to the object's limb, where the flooding had let the
+object leak into the wall wherever the two have similar colours.
 
 Example:
     >>> import numpy as np
@@ -73,6 +76,14 @@ class WatershedConfig:
         min_object_px: sure-foreground components with fewer measured pixels are dropped (speckles), px.
         hole_margin_px: matcher holes closer than this to measured foreground are left to the flooding
             instead of marking background (self-occluded limbs of objects are such holes), px.
+        occlusion_band: holes that the occlusion geometry puts on the background (the band an object
+            hides from the right view, :func:`_occlusion_band`) mark background even within
+            ``hole_margin_px`` of an object. On development seeds 100-129 (traced depth) the volumes within
+            5 % went from 85 to 87 of 90 and the worst from 11 % to 9 %; without the margin, 81 of 90.
+        occlusion_margin_px: the band stops this short of where the first measured object pixel puts its
+            end, px: that pixel's disparity is the nearest the object's silhouette can be, and a face
+            turned away from the right view (a box's side) lies farther, with a narrower band (margin 0:
+            such faces lost up to 8 % of their volume).
         difference_foreground: with a background frame, a colour difference (max over channels, 8-bit,
             after smoothing) at least this is sure foreground.
         difference_background: with a background frame, a difference below this is required for sure
@@ -99,6 +110,8 @@ class WatershedConfig:
     smooth_px: float = 1.0
     seed: int = 0
     refit_order: int = 3
+    occlusion_band: bool = True
+    occlusion_margin_px: float = 3.0
 
     def __post_init__(self) -> None:
         if self.background_order not in (1, 2):
@@ -113,6 +126,8 @@ class WatershedConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {value!r}")
+        if not self.occlusion_margin_px >= 0:
+            raise ValueError(f"occlusion_margin_px: expected >= 0, got {self.occlusion_margin_px}")
         if not 0 <= self.difference_background < self.difference_foreground:
             raise ValueError("difference_background must be >= 0 and below difference_foreground")
         if self.smooth_px < 0:
@@ -190,6 +205,41 @@ def _fill_holes(disparity_px: np.ndarray, measured: np.ndarray, background_px: n
     ends = np.ones((height, 1), bool)
     valid = np.concatenate([ends, measured, ends], axis=1)
     return fill_scanline_background(Disparity(padded, valid)).disparity_px[:, 1:-1]
+
+
+def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.ndarray,
+                    config: WatershedConfig) -> np.ndarray:
+    """(H, W) bool: matcher holes that the occlusion geometry puts on the background.
+
+    Left x matches right x - d, so an object at left columns [a, b] with disparity d_o covers right
+    columns [a - d_o, b - d_o] and hides from the right view the background pixels whose own match
+    x - d_b falls there: the band [a - (d_o - d_b), a) just left of the object. In a row, a run of holes
+    whose left end is measured on the background (residual at most ``background_px``) and whose right
+    end on an object (at least ``foreground_px``) is that band followed by the object's own limb the
+    right view cannot see; its first d_o - d_b pixels are the band, less ``occlusion_margin_px``, with d_o
+    and d_b the disparities at the run's ends. The band is background as surely as
+    a measured pixel on it; the rest of the run stays with the flooding.
+
+    Args:
+        disparity_px, measured: (H, W) the matcher's disparity (px) and where it measured one.
+        near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
+        config: uses ``background_px`` and ``foreground_px``.
+    """
+    height, width = measured.shape
+    columns = np.broadcast_to(np.arange(width), (height, width))
+    rows = np.arange(height)[:, None]
+    # index of the nearest measured pixel at or left of x, and at or right of x (-1 / width: none)
+    left = np.maximum.accumulate(np.where(measured, columns, -1), axis=1)
+    right = np.minimum.accumulate(np.where(measured, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    bounded = ~measured & (left >= 0) & (right < width)
+    left_c, right_c = np.clip(left, 0, width - 1), np.clip(right, 0, width - 1)
+    on_background = near_px[rows, left_c] <= config.background_px
+    on_object = near_px[rows, right_c] >= config.foreground_px
+    band_px = disparity_px[rows, right_c] - disparity_px[rows, left_c]
+    # a run shorter than the band it should hold does not fit the geometry (the matcher measured part of
+    # the band, or the disparities at its ends are wrong): it is left to the flooding
+    fits = right - left - 1 >= band_px
+    return bounded & on_background & on_object & fits & (columns - left - 1 < band_px - config.occlusion_margin_px)
 
 
 def _difference(left_bgr: np.ndarray, background_bgr: np.ndarray, smooth_px: float) -> np.ndarray:
@@ -284,6 +334,8 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
         # left limb, which the right view cannot see, is a hole that takes the wall's disparity.
         sure_fg = measured & (near >= config.foreground_px)
         beside = cv2.dilate(sure_fg.astype(np.uint8), _disk(config.hole_margin_px)).astype(bool)
+        if config.occlusion_band:
+            beside &= ~_occlusion_band(disparity.disparity_px, measured, near, config)
         sure_bg = data & (near <= config.background_px) & (measured | ~beside)
     else:
         # the empty rig shows where something new stands, even where matching failed; a measured

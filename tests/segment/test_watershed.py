@@ -158,7 +158,8 @@ def test_match_objects_is_one_to_one_and_counts_false_positives():
 
 
 @pytest.mark.parametrize("field, value", [("background_order", 3), ("foreground_px", 0.5),
-                                          ("min_object_px", -1), ("smooth_px", -1.0), ("refit_order", 4)])
+                                          ("min_object_px", -1), ("smooth_px", -1.0), ("refit_order", 4),
+                                          ("occlusion_margin_px", -1.0)])
 def test_config_rejects_values_that_cannot_work(field, value):
     with pytest.raises(ValueError, match=field):
         WatershedConfig(**{field: value})
@@ -192,3 +193,30 @@ def test_rendered_scenes_mean_iou():
     ious = np.concatenate([s.iou for s in scores])
     assert ious.mean() >= 0.85, ious
     assert sum(s.unmatched for s in scores) <= 1
+
+
+def test_occlusion_band_keeps_the_wall_an_object_hides_from_the_right_view():
+    # seed 6 (a sphere, a box, a cylinder): without the band, 526 wall pixels the right view cannot see
+    # flood into the objects (the sphere's volume +4.5 %); with it 198, and no object pixel more is lost
+    from mirrorstereo.eval.truth import rectified_truth
+    from mirrorstereo.recon import max_disparity_px, reconstruct_frame
+    from mirrorstereo.sim.random_scene import random_object_scene
+    from mirrorstereo.sim.render import RenderOptions, render
+    from mirrorstereo.sim.rig_pairs import occluded_in_right
+
+    rig, calib, pose, maps, rectifier = _setup()
+    scene = random_object_scene(6, rig, kinds=("sphere", "box", "cylinder"))
+    frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
+    matcher = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0))
+    result = reconstruct_frame(frame.image, calib, matcher, rectifier, rig)
+    left = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], pose)
+    right = rectified_truth(frame.points_mm, frame.object_id, calib, maps[1], pose)
+    hidden_wall = occluded_in_right(left.disparity_px, right.disparity_px) & (left.object_id == 0)
+    leaked, lost = {}, {}
+    for band in (False, True):
+        labels = segment_objects(result.left_bgr, result.disparity, WatershedConfig(occlusion_band=band)).labels
+        leaked[band] = int((hidden_wall & (labels > 0)).sum())
+        lost[band] = int(((left.object_id > 0) & (labels == 0)).sum())
+    assert leaked[False] > 300, leaked  # the scene does leak without the band
+    assert leaked[True] < 0.5 * leaked[False], leaked
+    assert lost[True] <= 1.05 * lost[False], lost

@@ -77,13 +77,15 @@ class WatershedConfig:
         hole_margin_px: matcher holes closer than this to measured foreground are left to the flooding
             instead of marking background (self-occluded limbs of objects are such holes), px.
         occlusion_band: holes that the occlusion geometry puts on the background (the band an object
-            hides from the right view, :func:`_occlusion_band`) mark background even within
+            hides from the right view, :func:`_occlusion_band`) are sure background, even within
             ``hole_margin_px`` of an object. On development seeds 100-129 (traced depth) the volumes within
-            5 % went from 85 to 87 of 90 and the worst from 11 % to 9 %; without the margin, 81 of 90.
+            5 % went from 85 to 88 of 90 and the worst from 11 % to 6 %; on seeds 0-19 the mean IoU from
+            0.965 to 0.968.
         occlusion_margin_px: the band stops this short of where the first measured object pixel puts its
             end, px: that pixel's disparity is the nearest the object's silhouette can be, and a face
-            turned away from the right view (a box's side) lies farther, with a narrower band (margin 0:
-            such faces lost up to 8 % of their volume).
+            turned away from the right view (a box's side) lies farther, behind a narrower band. On
+            development seeds 100-129, volumes within 5 %: 81 of 90 with margin 0 (box sides lost up to
+            8 %), 88 with 2, 87 with 3 and 5.
         difference_foreground: with a background frame, a colour difference (max over channels, 8-bit,
             after smoothing) at least this is sure foreground.
         difference_background: with a background frame, a difference below this is required for sure
@@ -111,7 +113,7 @@ class WatershedConfig:
     seed: int = 0
     refit_order: int = 3
     occlusion_band: bool = True
-    occlusion_margin_px: float = 3.0
+    occlusion_margin_px: float = 2.0
 
     def __post_init__(self) -> None:
         if self.background_order not in (1, 2):
@@ -214,16 +216,17 @@ def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.
     Left x matches right x - d, so an object at left columns [a, b] with disparity d_o covers right
     columns [a - d_o, b - d_o] and hides from the right view the background pixels whose own match
     x - d_b falls there: the band [a - (d_o - d_b), a) just left of the object. In a row, a run of holes
-    whose left end is measured on the background (residual at most ``background_px``) and whose right
-    end on an object (at least ``foreground_px``) is that band followed by the object's own limb the
-    right view cannot see; its first d_o - d_b pixels are the band, less ``occlusion_margin_px``, with d_o
-    and d_b the disparities at the run's ends. The band is background as surely as
-    a measured pixel on it; the rest of the run stays with the flooding.
+    whose left end is measured off the objects (residual below ``foreground_px``: the wall, where the
+    background surface may be a pixel off) and whose right end on an object (at least ``foreground_px``)
+    is that band followed by the object's own limb the right view cannot see. Its first d_o - d_b pixels,
+    d_o and d_b the disparities at the run's ends, less ``occlusion_margin_px``, are the band; a run
+    shorter than d_o - d_b does not fit the geometry (the matcher measured part of the band, or an end's
+    disparity is wrong) and is left out.
 
     Args:
         disparity_px, measured: (H, W) the matcher's disparity (px) and where it measured one.
         near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
-        config: uses ``background_px`` and ``foreground_px``.
+        config: uses ``foreground_px`` and ``occlusion_margin_px``.
     """
     height, width = measured.shape
     columns = np.broadcast_to(np.arange(width), (height, width))
@@ -233,11 +236,9 @@ def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.
     right = np.minimum.accumulate(np.where(measured, columns, width)[:, ::-1], axis=1)[:, ::-1]
     bounded = ~measured & (left >= 0) & (right < width)
     left_c, right_c = np.clip(left, 0, width - 1), np.clip(right, 0, width - 1)
-    on_background = near_px[rows, left_c] <= config.background_px
+    on_background = near_px[rows, left_c] < config.foreground_px
     on_object = near_px[rows, right_c] >= config.foreground_px
     band_px = disparity_px[rows, right_c] - disparity_px[rows, left_c]
-    # a run shorter than the band it should hold does not fit the geometry (the matcher measured part of
-    # the band, or the disparities at its ends are wrong): it is left to the flooding
     fits = right - left - 1 >= band_px
     return bounded & on_background & on_object & fits & (columns - left - 1 < band_px - config.occlusion_margin_px)
 
@@ -334,9 +335,9 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
         # left limb, which the right view cannot see, is a hole that takes the wall's disparity.
         sure_fg = measured & (near >= config.foreground_px)
         beside = cv2.dilate(sure_fg.astype(np.uint8), _disk(config.hole_margin_px)).astype(bool)
-        if config.occlusion_band:
-            beside &= ~_occlusion_band(disparity.disparity_px, measured, near, config)
         sure_bg = data & (near <= config.background_px) & (measured | ~beside)
+        if config.occlusion_band:
+            sure_bg |= data & _occlusion_band(disparity.disparity_px, measured, near, config)
     else:
         # the empty rig shows where something new stands, even where matching failed; a measured
         # disparity on the background surface still vetoes it (and vice versa)

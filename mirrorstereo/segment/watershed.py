@@ -370,7 +370,8 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
     cv2.watershed(np.ascontiguousarray(flood), markers)
     # watershed lines (-1, also the whole image border) run on an object's outermost pixels, about half
     # of which are object in truth: each goes to the side whose colour it is nearer (on 20 random scenes:
-    # mean IoU 0.965 so, 0.952 giving them all to the background, 0.949 all to the object)
+    # mean IoU 0.965 so, 0.952 giving them all to the background, 0.949 all to the object, before the
+    # occlusion band)
     lines = markers == -1
     far = np.float32(1 << 20)  # above any label: a line pixel never takes another line's value
     grown = cv2.erode(np.where(lines, far, markers).astype(np.float32), _disk(1))

@@ -205,7 +205,7 @@ def _scene_iou(seed):
 
 def test_rendered_scenes_mean_iou():
     # acceptance: mean IoU >= 0.85 against the simulator's object ids. Three seeds here for time; over
-    # seeds 0-19 (61 objects) the mean is 0.965, the worst object 0.89 (see the report)
+    # seeds 0-19 (61 objects) the mean is 0.968, the worst object 0.89 (see the report)
     scores = [_scene_iou(seed) for seed in (0, 3, 7)]
     ious = np.concatenate([s.iou for s in scores])
     assert ious.mean() >= 0.85, ious

@@ -43,7 +43,7 @@ import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
 from mirrorstereo.match.disparity import Disparity
-from mirrorstereo.match.fill import fill_scanline_background
+from mirrorstereo.match.fill import fill_scanline_background, row_neighbours, row_values
 from mirrorstereo.match.texture import view_data
 from mirrorstereo.segment.background import BackgroundSurface, fit_background_surface, refit_background_surface
 
@@ -228,18 +228,14 @@ def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.
         near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
         config: uses ``foreground_px`` and ``occlusion_margin_px``.
     """
-    height, width = measured.shape
-    columns = np.broadcast_to(np.arange(width), (height, width))
-    rows = np.arange(height)[:, None]
-    # index of the nearest measured pixel at or left of x, and at or right of x (-1 / width: none)
-    left = np.maximum.accumulate(np.where(measured, columns, -1), axis=1)
-    right = np.minimum.accumulate(np.where(measured, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    width = measured.shape[1]
+    left, right = row_neighbours(measured)  # the nearest measured pixel on each side (-1 / width: none)
     bounded = ~measured & (left >= 0) & (right < width)
-    left_c, right_c = np.clip(left, 0, width - 1), np.clip(right, 0, width - 1)
-    on_background = near_px[rows, left_c] < config.foreground_px
-    on_object = near_px[rows, right_c] >= config.foreground_px
-    band_px = disparity_px[rows, right_c] - disparity_px[rows, left_c]
+    on_background = row_values(near_px, left) < config.foreground_px
+    on_object = row_values(near_px, right) >= config.foreground_px
+    band_px = row_values(disparity_px, right) - row_values(disparity_px, left)
     fits = right - left - 1 >= band_px
+    columns = np.arange(width)[None, :]
     return bounded & on_background & on_object & fits & (columns - left - 1 < band_px - config.occlusion_margin_px)
 
 

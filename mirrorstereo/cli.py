@@ -382,6 +382,9 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
           f"{' (half-pixel pass)' if args.half_pixel else ''}, depth model {args.depth_model}: median |error|, "
           f"objects within 5 %, worst")
     print(budget_table(rows))
+    if rows:
+        ious = [r.iou for r in rows]
+        print(f"segmentation: mean IoU {np.mean(ious):.3f} against the true object ids (worst {min(ious):.3f})")
     if args.json:
         atomic_write_text(args.json, json.dumps(rows_to_json(rows), indent=1))
 

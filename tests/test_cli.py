@@ -235,6 +235,8 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     assert "3 objects in 1 scenes" in out and out.count("| all_true |") == 3
     rows = json.loads((tmp_path / "o.json").read_text())
     assert sorted(r["kind"] for r in rows) == ["box", "cylinder", "sphere"]
+    mean_iou = float(out.split("segmentation: mean IoU ")[1].split()[0])
+    assert mean_iou == pytest.approx(np.mean([r["iou"] for r in rows]), abs=5e-4) and mean_iou > 0.85
     for r in rows:
         assert max(abs(e) for e in r["budget"]["all_true"].values()) < 1e-4
         assert abs(r["budget"]["measured"]["distance"]) < 0.05

@@ -55,6 +55,7 @@ class ObjectErrors:
             with both depths.
         errors: per depth model: {quantity: error} for ``distance``, ``area``, ``volume``.
         budget: per variant of :data:`VARIANTS`: {quantity: error}, on the first depth model.
+        iou: intersection over union of the watershed's label it was matched with and its true pixels.
     """
 
     seed: int
@@ -63,6 +64,7 @@ class ObjectErrors:
     depth: dict[str, float]
     errors: dict[str, dict[str, float]]
     budget: dict[str, dict[str, float]]
+    iou: float
 
 
 NEAR_MM = 400.0  # the disparity range reaches objects this near the left camera
@@ -157,7 +159,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     }
     score = match_objects(first.labels, ids)
     out = []
-    for tid, pid in zip(score.truth_ids, score.assignment):
+    for tid, pid, iou in zip(score.truth_ids, score.assignment, score.iou):
         t = true[tid]
         own = (ids == tid) & np.isfinite(truth.depth_mm)
         errors, depth_error = {}, {}
@@ -168,7 +170,8 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
             errors[model] = _relative(m, t)
         budget = {name: _relative(found[tid if truth_labelled else pid], t)
                   for name, (found, truth_labelled) in variants.items()}
-        out.append(ObjectErrors(seed, scene.objects[tid].kind, t.distance_mm, depth_error, errors, budget))
+        out.append(ObjectErrors(seed, scene.objects[tid].kind, t.distance_mm, depth_error, errors, budget,
+                                float(iou)))
     return out
 
 

@@ -78,13 +78,14 @@ class WatershedConfig:
             instead of marking background (self-occluded limbs of objects are such holes), px.
         occlusion_band: holes that the occlusion geometry puts on the background (the band an object
             hides from the right view, :func:`_occlusion_band`) are sure background, even within
-            ``hole_margin_px`` of an object. On development seeds 100-129 (traced depth) the volumes within
+            ``hole_margin_px`` of an object (without a background frame; with one, its colour difference
+            decides). On development seeds 100-129 (traced depth) the volumes within
             5 % went from 85 to 88 of 90 and the worst from 11 % to 6 %; on seeds 0-19 the mean IoU from
             0.965 to 0.968.
         occlusion_margin_px: the band stops this short of where the first measured object pixel puts its
             end, px: that pixel's disparity is the nearest the object's silhouette can be, and a face
             turned away from the right view (a box's side) lies farther, behind a narrower band. On
-            development seeds 100-129, volumes within 5 %: 81 of 90 with margin 0 (box sides lost up to
+            development seeds 100-129, volumes within 5 %: 83 of 90 with margin 0 (box sides lost up to
             8 %), 88 with 2, 87 with 3 and 5.
         difference_foreground: with a background frame, a colour difference (max over channels, 8-bit,
             after smoothing) at least this is sure foreground.

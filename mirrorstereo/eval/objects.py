@@ -111,7 +111,7 @@ def true_objects(rig: RigSpec, scene, calib: RigCalibration, pose: tuple[np.ndar
 def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray],
                         rectifier: RemapRectifier, matcher: MatcherConfig, *,
                         depth_models: tuple[str, ...] = ("pinhole",), measure: MeasureConfig = MeasureConfig(),
-                        segmentation: WatershedConfig = WatershedConfig(),
+                        segmentation: WatershedConfig | None = None,
                         kinds: tuple[str, ...] = KINDS) -> list[ObjectErrors]:
     """Render a scene, reconstruct it, and compare every true object that the watershed found.
 
@@ -123,7 +123,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         matcher: the matcher configuration.
         depth_models: ``pinhole`` and/or ``mirror``; the budget is computed on the first.
         measure: measurement settings, the same for the estimate and the truth.
-        segmentation: watershed settings.
+        segmentation: watershed settings; None: the defaults for ``matcher``.
 
     Returns:
         One :class:`ObjectErrors` per true object, in the scene's object order.

@@ -44,7 +44,7 @@ from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure
 from mirrorstereo.recon.traced import check_fit
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
-from mirrorstereo.segment import WatershedConfig, segment_objects
+from mirrorstereo.segment import WatershedConfig, segment_objects, segmentation_for
 
 Rectifier = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 # (left_bgr, right_bgr, measured, filled) -> (h, w) float32 refined disparity, px (matched convention)
@@ -109,7 +109,7 @@ def _check_frame(frame_bgr: np.ndarray, calib: RigCalibration, name: str) -> Non
 
 def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: MatcherConfig,
                       rectifier: Rectifier | None = None, rig: RigSpec | None = None, *,
-                      depth_model: DepthModel = "pinhole", segmentation: WatershedConfig = WatershedConfig(),
+                      depth_model: DepthModel = "pinhole", segmentation: WatershedConfig | None = None,
                       measure: MeasureConfig = MeasureConfig(),
                       background_frame_bgr: np.ndarray | None = None, refine: Refine | None = None,
                       fill: str = "scanline", objects: bool = True) -> Reconstruction:
@@ -191,6 +191,8 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         lap("refine")
 
     if objects:
+        if segmentation is None:
+            segmentation = segmentation_for(matcher)
         seg = segment_objects(left, classical, segmentation, data_mask=data, background_bgr=background_left)
         labels, background = seg.labels, seg.background
         lap("segment")

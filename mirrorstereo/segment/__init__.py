@@ -10,6 +10,7 @@ from mirrorstereo.segment.watershed import (
     Segmentation,
     WatershedConfig,
     segment_objects,
+    segmentation_for,
     view_data_mask,
 )
 
@@ -24,5 +25,6 @@ __all__ = [
     "match_objects",
     "refit_background_surface",
     "segment_objects",
+    "segmentation_for",
     "view_data_mask",
 ]

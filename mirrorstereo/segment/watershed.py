@@ -36,12 +36,14 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
+from mirrorstereo.match.config import MatcherConfig
 from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.fill import fill_scanline_background, row_neighbours, row_values
 from mirrorstereo.match.texture import view_data
@@ -87,6 +89,13 @@ class WatershedConfig:
             turned away from the right view (a box's side) lies farther, behind a narrower band. On
             development seeds 100-129, volumes within 5 %: 83 of 90 with margin 0 (box sides lost up to
             8 %), 88 with 2, 87 with 3 and 5.
+        occlusion_ramp_px: a matcher without a second left-right pass (SGBM's own one-pass check) lets
+            through a ramp at an object's left edge, its window straddling the silhouette: the object's
+            disparity falls over a few pixels into the band, so the band sized from the run's end pixel
+            is too narrow and the run shorter than it. Above 1, the object's disparity at a run's end is
+            the largest measured over this many pixels from it, and a run shorter than its band is band
+            all the same. 0 (two-pass matchers, whose check removes the ramp): the end pixel's own
+            disparity, short runs left to the flooding. :func:`segmentation_for` picks it per matcher.
         difference_foreground: with a background frame, a colour difference (max over channels, 8-bit,
             after smoothing) at least this is sure foreground.
         difference_background: with a background frame, a difference below this is required for sure
@@ -115,6 +124,7 @@ class WatershedConfig:
     refit_order: int = 3
     occlusion_band: bool = True
     occlusion_margin_px: float = 2.0
+    occlusion_ramp_px: int = 0
 
     def __post_init__(self) -> None:
         if self.background_order not in (1, 2):
@@ -125,7 +135,8 @@ class WatershedConfig:
         if self.background_px >= self.foreground_px:
             raise ValueError(f"background_px ({self.background_px}) must be below foreground_px "
                              f"({self.foreground_px})")
-        for name in ("foreground_erode_px", "background_erode_px", "min_object_px", "hole_margin_px"):
+        for name in ("foreground_erode_px", "background_erode_px", "min_object_px", "hole_margin_px",
+                     "occlusion_ramp_px"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {value!r}")
@@ -158,6 +169,20 @@ class Segmentation:
     count: int
     background: BackgroundSurface | None
     residual_px: np.ndarray
+
+
+ONE_PASS_RAMP_PX = 7  # occlusion_ramp_px for one-pass matchers (see segmentation_for)
+
+
+def segmentation_for(matcher: MatcherConfig, config: WatershedConfig = WatershedConfig()) -> WatershedConfig:
+    """``config`` with the occlusion band set for ``matcher``: ``occlusion_ramp_px`` =
+    :data:`ONE_PASS_RAMP_PX` where the matcher has no second left-right pass (``lr_tolerance_px``
+    infinite), else 0. With the bundle's one-pass edge SGM (traced depth), volumes within 5 %: seeds 0-9
+    27 -> 29 of 30 (worst 17.6 -> 7.7 %), development seeds 100-129 81 -> 83 of 90 (5 px: 28/30, 82/90);
+    with the two-pass SGM of ``objects-check`` the same setting loses on the development seeds (88 -> 85
+    of 90), so it stays 0 there.
+    """
+    return replace(config, occlusion_ramp_px=ONE_PASS_RAMP_PX if math.isinf(matcher.lr_tolerance_px) else 0)
 
 
 def _disk(radius: int) -> np.ndarray:
@@ -234,8 +259,14 @@ def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.
     bounded = ~measured & (left >= 0) & (right < width)
     on_background = row_values(near_px, left) < config.foreground_px
     on_object = row_values(near_px, right) >= config.foreground_px
-    band_px = row_values(disparity_px, right) - row_values(disparity_px, left)
-    fits = right - left - 1 >= band_px
+    object_px = disparity_px
+    if config.occlusion_ramp_px > 1:
+        # the largest measured disparity over [x, x + ramp): a 1 x ramp dilation anchored at its left end
+        measured_px = np.where(measured, disparity_px, -np.inf).astype(np.float32)
+        object_px = cv2.dilate(measured_px, np.ones((1, config.occlusion_ramp_px), np.uint8), anchor=(0, 0),
+                               borderType=cv2.BORDER_REPLICATE)
+    band_px = row_values(object_px, right) - row_values(disparity_px, left)
+    fits = (right - left - 1 >= band_px) | (config.occlusion_ramp_px > 1)
     columns = np.arange(width)[None, :]
     return bounded & on_background & on_object & fits & (columns - left - 1 < band_px - config.occlusion_margin_px)
 

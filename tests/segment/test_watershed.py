@@ -13,6 +13,7 @@ from mirrorstereo.segment import (
     match_objects,
     refit_background_surface,
     segment_objects,
+    segmentation_for,
     view_data_mask,
 )
 from tests.conftest import calibrated_chain
@@ -182,6 +183,32 @@ def test_occlusion_band_is_the_disparity_step_wide_from_the_wall_side():
     assert not band[1].any() and not band[2].any()
 
 
+def test_occlusion_band_over_a_one_pass_ramp():
+    # a one-pass matcher measures the object's first pixels after the band on a ramp (14, 16, 18, then
+    # its 20 px): the ramp's first pixel sizes the band 4 px wide, its top (within occlusion_ramp_px) 10 px
+    from mirrorstereo.segment.watershed import _occlusion_band
+
+    d = np.full((2, 40), 10.0, np.float32)
+    d[:, 20:23] = (14.0, 16.0, 18.0)
+    d[:, 23:] = 20.0
+    measured = np.ones((2, 40), bool)
+    measured[0, 10:20] = False  # a 10 px run: the whole band
+    measured[1, 14:20] = False  # a 6 px run, shorter than its 10 px band: the ramp covers the rest
+    near = d - 10.0
+    narrow = _occlusion_band(d, measured, near, WatershedConfig(occlusion_margin_px=2.0))
+    ramped = _occlusion_band(d, measured, near, WatershedConfig(occlusion_margin_px=2.0, occlusion_ramp_px=7))
+    assert np.flatnonzero(narrow[0]).tolist() == [10, 11] and np.flatnonzero(narrow[1]).tolist() == [14, 15]
+    assert np.flatnonzero(ramped[0]).tolist() == list(range(10, 18))
+    assert np.flatnonzero(ramped[1]).tolist() == list(range(14, 20))
+
+
+def test_segmentation_for_a_matcher_ramps_only_without_a_second_pass():
+    one_pass = MatcherConfig("sgm", 32, lr_tolerance_px=float("inf"))
+    assert segmentation_for(one_pass).occlusion_ramp_px > 1
+    assert segmentation_for(MatcherConfig("sgm", 32)).occlusion_ramp_px == 0
+    assert segmentation_for(one_pass, WatershedConfig(edge_px=4.0)).edge_px == 4.0  # the rest is kept
+
+
 # ------------------------------------------------------------------------------------------------
 # Rendered scenes through the default rig and its calibration (made by the calibrate stage).
 
@@ -237,3 +264,37 @@ def test_occlusion_band_keeps_the_wall_an_object_hides_from_the_right_view():
     assert leaked[False] > 300, leaked  # the scene does leak without the band
     assert leaked[True] < 0.75 * leaked[False], leaked
     assert lost[True] <= 1.05 * lost[False], lost
+
+
+def test_occlusion_ramp_keeps_the_wall_a_one_pass_matcher_ramps_an_object_into():
+    # the bundle's one-pass edge SGM on seed 5: its box's disparity ramps down into the band the box
+    # hides from the right view; without the ramp setting 782 of those wall pixels end up in objects, with
+    # it 480, for 23 object pixels more lost (73 -> 96)
+    import dataclasses
+
+    from mirrorstereo.eval.truth import rectified_truth
+    from mirrorstereo.recon import max_disparity_px, reconstruct_frame
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+    from mirrorstereo.sim.random_scene import random_object_scene
+    from mirrorstereo.sim.render import RenderOptions, render
+    from mirrorstereo.sim.rig_pairs import occluded_in_right
+
+    rig, calib, pose, maps, rectifier = _setup()
+    matcher = dataclasses.replace(Bundle.load(DEFAULT_BUNDLE).matcher,
+                                  max_disparity_px=max_disparity_px(calib, near_mm=400.0))
+    assert segmentation_for(matcher).occlusion_ramp_px > 1  # the main job's matcher is one-pass
+    scene = random_object_scene(5, rig, kinds=("sphere", "box", "cylinder"))
+    frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
+    result = reconstruct_frame(frame.image, calib, matcher, rectifier, rig)
+    left = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], pose)
+    right = rectified_truth(frame.points_mm, frame.object_id, calib, maps[1], pose)
+    hidden_wall = occluded_in_right(left.disparity_px, right.disparity_px) & (left.object_id == 0)
+    leaked, lost = {}, {}
+    for ramp in (0, segmentation_for(matcher).occlusion_ramp_px):
+        labels = segment_objects(result.left_bgr, result.disparity, WatershedConfig(occlusion_ramp_px=ramp)).labels
+        leaked[ramp] = int((hidden_wall & (labels > 0)).sum())
+        lost[ramp] = int(((left.object_id > 0) & (labels == 0)).sum())
+    (none, ramped) = leaked
+    assert leaked[none] > 600, leaked  # the scene does leak without it
+    assert leaked[ramped] < 0.75 * leaked[none], leaked
+    assert leaked[none] - leaked[ramped] > 3 * (lost[ramped] - lost[none]), (leaked, lost)

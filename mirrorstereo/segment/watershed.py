@@ -247,26 +247,29 @@ def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.
     is that band followed by the object's own limb the right view cannot see. Its first d_o - d_b pixels,
     d_o and d_b the disparities at the run's ends, less ``occlusion_margin_px``, are the band; a run
     shorter than d_o - d_b does not fit the geometry (the matcher measured part of the band, or an end's
-    disparity is wrong) and is left out.
+    disparity is wrong) and is left out, unless ``occlusion_ramp_px`` says the matcher ramps an object's
+    disparity into its band: then d_o is the largest disparity that many pixels from the run's end and
+    short runs count too.
 
     Args:
         disparity_px, measured: (H, W) the matcher's disparity (px) and where it measured one.
         near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
-        config: uses ``foreground_px`` and ``occlusion_margin_px``.
+        config: uses ``foreground_px``, ``occlusion_margin_px`` and ``occlusion_ramp_px``.
     """
     width = measured.shape[1]
     left, right = row_neighbours(measured)  # the nearest measured pixel on each side (-1 / width: none)
     bounded = ~measured & (left >= 0) & (right < width)
     on_background = row_values(near_px, left) < config.foreground_px
     on_object = row_values(near_px, right) >= config.foreground_px
+    ramped = config.occlusion_ramp_px > 1
     object_px = disparity_px
-    if config.occlusion_ramp_px > 1:
+    if ramped:
         # the largest measured disparity over [x, x + ramp): a 1 x ramp dilation anchored at its left end
         measured_px = np.where(measured, disparity_px, -np.inf).astype(np.float32)
         object_px = cv2.dilate(measured_px, np.ones((1, config.occlusion_ramp_px), np.uint8), anchor=(0, 0),
                                borderType=cv2.BORDER_REPLICATE)
     band_px = row_values(object_px, right) - row_values(disparity_px, left)
-    fits = (right - left - 1 >= band_px) | (config.occlusion_ramp_px > 1)
+    fits = ramped | (right - left - 1 >= band_px)
     columns = np.arange(width)[None, :]
     return bounded & on_background & on_object & fits & (columns - left - 1 < band_px - config.occlusion_margin_px)
 

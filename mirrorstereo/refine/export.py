@@ -90,12 +90,20 @@ def _first_line(err: BaseException) -> str:
 
 def save_weights(net: RefineNet, path: str | os.PathLike) -> Path:
     """Write the bare network (``init_args`` and ``state_dict``, no optimiser or trainer state) to a small
-    ``refine.pt`` that :func:`load_weights` reads back; atomic."""
+    ``refine.pt`` that :func:`load_weights` reads back; atomic.
+
+    The same network gives the same bytes: saved to a file, torch names the archive's folder after the
+    file, and the atomic write's temporary name is random; through a buffer the name is fixed.
+    """
+    import io
+
     path = Path(path)
     state = {"format": WEIGHTS_FORMAT, "init_args": dict(net.init_args),
              "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}}
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
     with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+        Path(tmp).write_bytes(buffer.getvalue())
     return path
 
 

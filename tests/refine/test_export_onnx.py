@@ -118,6 +118,8 @@ def test_weights_file_round_trip_and_bad_file(tmp_path):
 
     model = RefineNet(24.0, (4, 8, 8), (1,), error_input=True)
     path = save_weights(model, tmp_path / "refine.pt")
+    # the same network, the same bytes (wherever it is written): a re-exported bundle does not churn
+    assert save_weights(model, tmp_path / "again.pt").read_bytes() == path.read_bytes()
     loaded = load_weights(path)
     assert loaded.init_args == model.init_args
     assert all(torch.equal(a, b) for a, b in zip(model.state_dict().values(), loaded.state_dict().values()))

@@ -38,8 +38,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     bundle.add_argument("--int8", action="store_true", help="also write refine_int8.onnx (from the dynamic model)")
     bundle.add_argument("--fill", choices=["scanline", "wls", "none"], default="scanline",
                         help="hole filling before refinement, as in training (default scanline)")
-    bundle.add_argument("--near-mm", type=float, default=400.0,
-                        help="nearest depth of the rig's disparity range, mm (default 400)")
+    bundle.add_argument("--near-mm", type=float, default=None,
+                        help="nearest depth of the rig's disparity range, mm (default: recon.NEAR_MM, 400)")
     bundle.add_argument("--scale", type=float, default=1.0,
                         help="rectified size against the calibration's, e.g. 0.5 for a half-resolution bundle")
     bundle.add_argument("--train-config", default=None,
@@ -77,7 +77,7 @@ def _training_matcher(args: argparse.Namespace):
     from mirrorstereo.config import from_mapping
     from mirrorstereo.io.yamlio import load_yaml
     from mirrorstereo.match import MatcherConfig
-    from mirrorstereo.recon import max_disparity_px
+    from mirrorstereo.recon import NEAR_MM, max_disparity_px
     from mirrorstereo.rig.calibration import load_calibration
 
     data = load_yaml(args.train_config)
@@ -88,7 +88,8 @@ def _training_matcher(args: argparse.Namespace):
     calib = load_calibration(args.calib)
     if args.scale != 1.0:
         calib = calib.rescaled(args.scale)
-    matcher = dataclasses.replace(matcher, max_disparity_px=max_disparity_px(calib, args.near_mm))
+    matcher = dataclasses.replace(matcher, max_disparity_px=max_disparity_px(
+        calib, NEAR_MM if args.near_mm is None else args.near_mm))
     return matcher, settings.get("fill", args.fill)
 
 

@@ -193,7 +193,7 @@ class _Setup:
     """What ``reconstruct`` and ``stream`` run with: calibration, rectifier, matcher, refiner, bundle."""
 
     def __init__(self, args: argparse.Namespace, needed: bool) -> None:
-        from mirrorstereo.recon import max_disparity_px
+        from mirrorstereo.recon import NEAR_MM, max_disparity_px
         from mirrorstereo.rig.calibration import load_calibration
         from mirrorstereo.runtime.bundle import CALIBRATION_FILE, sha256_file
 
@@ -210,7 +210,8 @@ class _Setup:
         if own and args.matcher is None and args.max_disparity is None:
             self.matcher = bundle.matcher
         else:
-            max_d = args.max_disparity or max_disparity_px(self.calib, args.near_mm)
+            near_mm = NEAR_MM if args.near_mm is None else args.near_mm
+            max_d = args.max_disparity or max_disparity_px(self.calib, near_mm)
             self.matcher = _matcher(args.matcher or "sgm", max_d, None if args.no_refine else bundle)
         self.refiner = None
         if bundle is not None and not args.no_refine:
@@ -361,6 +362,7 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     from mirrorstereo.io.atomic import atomic_write_text
     from mirrorstereo.match import SgmConfig
     from mirrorstereo.rectify import rectification_maps
+    from mirrorstereo.runtime.bundle import Bundle
     from mirrorstereo.runtime.remap import RemapRectifier
     from mirrorstereo.sim.scene import load_scene
 
@@ -369,18 +371,28 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     # a bad scene or range fails now, not after the calibration
     scenes = [load_scene(resolve_config(args.scene, "scene"))] if args.scene else args.seeds
     _check_depth_range(args.board_depth, "--board-depth")
+    if args.bundle and args.half_pixel:
+        raise InputError("--half-pixel: the bundle's matcher has its own settings; give one or the other")
+    bundle = Bundle.load(args.bundle) if args.bundle else None
     rig = _load_rig(args.rig)
     sim = simulated_calibration(rig, boards=args.boards, seed=args.board_seed, depth_range_mm=args.board_depth,
                                 fit_rig=args.depth_model == "traced")
     rectifier = RemapRectifier(*rectification_maps(sim.calib), frame_size=sim.calib.frame_size)
-    matcher = objects_matcher(sim.calib, args.matcher, SgmConfig(half_pixel_pass=args.half_pixel))
+    if bundle is None:
+        matcher = objects_matcher(sim.calib, args.matcher, SgmConfig(half_pixel_pass=args.half_pixel))
+        name = args.matcher + (" (half-pixel pass)" if args.half_pixel else "")
+    else:
+        if tuple(bundle.calib.rectified_size) != tuple(sim.calib.rectified_size):
+            raise InputError(f"{args.bundle}: its matcher is for rectified views of "
+                             f"{'x'.join(map(str, bundle.calib.rectified_size))} px, this rig's calibration gives "
+                             f"{'x'.join(map(str, sim.calib.rectified_size))} px")
+        matcher, name = bundle.matcher, f"{bundle.matcher.name} of bundle {args.bundle}"
     rows = []
     for scene in tqdm(scenes, desc="scenes", unit="scene", disable=args.no_progress):
         rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher,
                                     depth_models=(args.depth_model,))
-    print(f"{len(rows)} objects in {len(scenes)} scenes, matcher {args.matcher}"
-          f"{' (half-pixel pass)' if args.half_pixel else ''}, depth model {args.depth_model}: median |error|, "
-          f"objects within 5 %, worst")
+    print(f"{len(rows)} objects in {len(scenes)} scenes, matcher {name} (0..{matcher.max_disparity_px} px), "
+          f"depth model {args.depth_model}: median |error|, objects within 5 %, worst")
     print(budget_table(rows))
     if rows:
         ious = [r.iou for r in rows]
@@ -459,7 +471,8 @@ def _calibration_arguments(p: argparse.ArgumentParser) -> None:
                    help="default: the bundle's, else sgm")
     p.add_argument("--max-disparity", type=int, default=None,
                    help="disparity search range, px (default: the bundle's, else from --near-mm and the calibration)")
-    p.add_argument("--near-mm", type=float, default=400.0, help="nearest depth to search, mm (default 400)")
+    p.add_argument("--near-mm", type=float, default=None,
+                   help="nearest depth to search, mm (default: recon.NEAR_MM, 400)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -550,6 +563,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                  "configs/scene/default.yaml (the demo's)")
     p.add_argument("--matcher", choices=["sgm", "sad", "ssd", "graphcut"], default="sgm")
     p.add_argument("--half-pixel", action="store_true", help="sgm: add the half-pixel pass")
+    p.add_argument("--bundle", default=None,
+                   help="measure with this bundle's matcher and range instead (the main job's: "
+                        "mirrorstereo/models/default); a full-resolution bundle of the same rig")
     p.add_argument("--depth-model", choices=["pinhole", "traced"], default="pinhole",
                    help="the depth model measured (traced: calibrate with a rig fit too)")
     p.add_argument("--boards", type=_positive_int, default=20, help="calibration boards (default 20, as the demo)")

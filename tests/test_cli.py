@@ -240,6 +240,16 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     for r in rows:
         assert max(abs(e) for e in r["budget"]["all_true"].values()) < 1e-4
         assert abs(r["budget"]["measured"]["distance"]) < 0.05
+    # the main job's matcher: the shipped bundle's settings and range; a half-resolution bundle is refused
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+
+    code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--bundle", DEFAULT_BUNDLE)
+    assert code == 0, err
+    assert f"matcher sgm of bundle {DEFAULT_BUNDLE} (0..{Bundle.load(DEFAULT_BUNDLE).max_disparity_px} px)" in out
+    assert "3 objects in 1 scenes" in out
+    code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--bundle",
+                         DEFAULT_BUNDLE.parent / "fast")
+    assert code == 2 and "180x264 px, this rig's calibration gives 360x528 px" in _one_error_line(err)
     with pytest.raises(SystemExit) as exit_info:  # argparse's own usage error
         run(capsys, "objects-check", "--seeds", "3-1")
     assert exit_info.value.code == 2 and "no seeds in '3-1'" in capsys.readouterr().err

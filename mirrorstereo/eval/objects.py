@@ -28,7 +28,8 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from mirrorstereo.match import MatcherConfig, SgmConfig
-from mirrorstereo.recon import MeasureConfig, max_disparity_px, measure_objects, points_from_depth, reconstruct_frame
+from mirrorstereo.recon import (NEAR_MM, MeasureConfig, max_disparity_px, measure_objects, points_from_depth,
+                               reconstruct_frame)
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.runtime.remap import RemapRectifier
@@ -67,11 +68,9 @@ class ObjectErrors:
     iou: float
 
 
-NEAR_MM = 400.0  # the disparity range reaches objects this near the left camera
-
-
 def objects_matcher(calib: RigCalibration, name: str = "sgm", sgm: SgmConfig = SgmConfig()) -> MatcherConfig:
-    """The matcher the object figures are measured with: ``name`` over the range down to ``NEAR_MM``."""
+    """The matcher the object figures are measured with: ``name`` over the range down to
+    :data:`~mirrorstereo.recon.NEAR_MM`."""
     return MatcherConfig(name, max_disparity_px=max_disparity_px(calib, near_mm=NEAR_MM), sgm=sgm)
 
 

@@ -3,6 +3,7 @@ cloud, per-object measurements, and :func:`reconstruct_frame`, the whole chain f
 
 from mirrorstereo.recon.cloud import (
     DEPTH_MODELS,
+    NEAR_MM,
     DepthModel,
     PointCloud,
     depth_from_disparity,
@@ -20,6 +21,7 @@ __all__ = [
     "DEPTH_MODELS",
     "DepthModel",
     "MeasureConfig",
+    "NEAR_MM",
     "ObjectMeasurement",
     "ObjectReconstruction",
     "PointCloud",

@@ -331,7 +331,7 @@ def onnx_input_names(path: str | os.PathLike) -> list[str]:
 
 
 def export_bundle(source: RefineNet | str | os.PathLike, calib_path: str | os.PathLike, out_dir: str | os.PathLike,
-                  int8: bool = False, matcher=None, fill: str = "scanline", near_mm: float = 400.0,
+                  int8: bool = False, matcher=None, fill: str = "scanline", near_mm: float | None = None,
                   parity_size: tuple[int, int] = (257, 181), trusted: bool = False, log=None,
                   scale: float = 1.0, extra: dict | None = None) -> dict:
     """Write a deployable bundle (see :mod:`mirrorstereo.runtime.bundle` for the layout), all or nothing.
@@ -350,7 +350,7 @@ def export_bundle(source: RefineNet | str | os.PathLike, calib_path: str | os.Pa
         fill: hole filling before refinement (``scanline``, ``wls``, ``none``): the one the model was
             trained with.
         near_mm: nearest depth the rig's disparity range covers, mm (when ``matcher`` is None, and for the
-            recorded ``max_disparity_px``).
+            recorded ``max_disparity_px``); None: :data:`~mirrorstereo.recon.NEAR_MM`.
         parity_size: (w, h) at which the dynamic and INT8 models are checked against torch, px: not the
             traced size.
         trusted: see :func:`load_refinenet`.
@@ -378,7 +378,7 @@ def export_bundle(source: RefineNet | str | os.PathLike, calib_path: str | os.Pa
     from mirrorstereo import __version__
     from mirrorstereo.config import to_mapping
     from mirrorstereo.match import FILLS, MatcherConfig
-    from mirrorstereo.recon import max_disparity_px
+    from mirrorstereo.recon import NEAR_MM, max_disparity_px
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.rig.calibration import load_calibration, save_calibration
     from mirrorstereo.runtime import bundle as layout
@@ -395,6 +395,7 @@ def export_bundle(source: RefineNet | str | os.PathLike, calib_path: str | os.Pa
             calib = calib.rescaled(scale)
         except ValueError as err:
             raise InputError(f"scale: {err}") from None
+    near_mm = NEAR_MM if near_mm is None else near_mm
     max_d = max_disparity_px(calib, near_mm)
     if matcher is None:
         matcher = MatcherConfig(name="sgm", max_disparity_px=max_d)

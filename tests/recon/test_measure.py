@@ -264,3 +264,23 @@ def test_rendered_objects_depth_distance_area_volume():
     assert traced["distance"].max() <= 0.01, traced["distance"]
     assert np.median(traced["volume"]) <= 0.03 and traced["volume"].max() <= 0.05, traced["volume"]
     assert np.median(traced["area"]) <= 0.08 and traced["area"].max() <= 0.35, traced["area"]
+
+
+def test_the_main_jobs_range_reaches_the_nearest_acceptance_objects():
+    # The shipped bundle's matcher (what `reconstruct` and `demo` search; `objects-check --bundle`): seed
+    # 111's sphere comes to 388 mm (83.9 px matched disparity), nearer than the working range's near end
+    # plus k (450 mm, 79 px), where the bundles once stopped: its front was cut off and its distance 9 %
+    # too far. recon.NEAR_MM (400 mm, 0..95 px) reaches it: +2.1 % (the edge SGM's one-pass check; the
+    # two-pass SGM of the object figures: within 1 %).
+    from mirrorstereo.eval.objects import scene_object_errors
+    from mirrorstereo.recon import NEAR_MM, max_disparity_px
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+
+    rig, calib, pose, maps, rectifier = _setup()
+    bundle = Bundle.load(DEFAULT_BUNDLE)
+    assert bundle.manifest["near_mm"] == NEAR_MM
+    assert bundle.matcher.max_disparity_px == max_disparity_px(calib, NEAR_MM)  # this calibration's too
+    rows = scene_object_errors(111, rig, calib, pose, rectifier, bundle.matcher, depth_models=("traced",))
+    (sphere,) = [r for r in rows if r.kind == "sphere"]
+    assert sphere.distance_mm < 420  # the scene still has its near object
+    assert abs(sphere.errors["traced"]["distance"]) <= 0.05, sphere.errors["traced"]  # the issue's bound

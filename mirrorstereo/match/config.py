@@ -213,3 +213,9 @@ class MatcherConfig:
     def num_disparities(self) -> int:
         """Number of integer disparities searched, ``max - min + 1``."""
         return self.max_disparity_px - self.min_disparity_px + 1
+
+    @property
+    def one_pass(self) -> bool:
+        """No right-view pass and no left-right check of ours (``lr_tolerance_px`` is ``inf``): every
+        estimate is kept, only the matcher's own checks (SGBM's ``disp12_max_diff``) refuse pixels."""
+        return math.isinf(self.lr_tolerance_px)

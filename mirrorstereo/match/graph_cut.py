@@ -25,7 +25,6 @@ Example:
 
 from __future__ import annotations
 
-import math
 
 import cv2
 import numpy as np
@@ -155,7 +154,7 @@ def graphcut(left_bgr: np.ndarray, right_bgr: np.ndarray, config: MatcherConfig)
     volume = data_cost_volume(left_bgr, right_bgr, disparities, params, config.window_size_px)
     labels = _expand(volume, left_bgr, params, step)
     left, cost = _labels_to_disparity(volume, labels, disparities, config.subpixel)
-    if math.isinf(config.lr_tolerance_px):
+    if config.one_pass:
         valid = np.ones(left.shape, bool)
     else:
         volume_right = right_reference_volume(volume, disparities, fill=params.data_truncation)

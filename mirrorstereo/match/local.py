@@ -13,7 +13,6 @@ Example:
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -29,7 +28,7 @@ def _window_match(left_bgr: np.ndarray, right_bgr: np.ndarray, config: MatcherCo
     volume = window_cost_volume(left_bgr, right_bgr, disparities, kind, config.window_size_px)
     left, cost = winner_take_all(volume, disparities, config.subpixel)
     has_left = np.isfinite(left)
-    if math.isinf(config.lr_tolerance_px):
+    if config.one_pass:
         valid = has_left
     else:
         right, _ = winner_take_all(right_reference_volume(volume, disparities), disparities, config.subpixel)

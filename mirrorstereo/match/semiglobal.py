@@ -163,7 +163,7 @@ def sgm(left_bgr: np.ndarray, right_bgr: np.ndarray, config: MatcherConfig) -> D
             # where the passes found the same match (within a pixel) the mean cancels the sub-pixel pull
             agree = has_left & (np.abs(second - left) < 1.0)
         left = np.where(agree, 0.5 * (left + second), left).astype(np.float32)
-    if math.isinf(config.lr_tolerance_px):
+    if config.one_pass:
         # One pass (SGBM's own disp12MaxDiff check, if set): that check cannot see where the right view has
         # no data, which the second pass did (the right view's disparity is missing there). Keep only
         # matches whose window lies inside the right view's data: on held-out rig pairs the one-pass

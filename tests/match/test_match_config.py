@@ -19,7 +19,8 @@ def test_nested_settings_from_a_mapping():
     config = from_mapping(MatcherConfig, {"name": "sgm", "max_disparity_px": 40, "lr_tolerance_px": "inf",
                                           "sgm": {"mode": "sgbm_3way", "p1": 100, "p2": 400}}, "m.yaml")
     assert config.sgm == SgmConfig(mode="sgbm_3way", p1=100, p2=400)
-    assert math.isinf(config.lr_tolerance_px)
+    assert math.isinf(config.lr_tolerance_px) and config.one_pass
+    assert not MatcherConfig("sgm", 40).one_pass  # the default checks both ways
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -189,6 +189,43 @@ def _local_block_area(area: np.ndarray, block: np.ndarray, good: np.ndarray, hol
     return out
 
 
+def block_areas(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[float, float],
+                config: MeasureConfig = MeasureConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """The area each 2x2 pixel block adds to its object's visible surface area (see the module docstring).
+
+    Args:
+        points_mm: (H, W, 3) float points, NaN where no depth.
+        labels: (H, W) int: objects 1..N, 0 background, negative no data.
+        focal_px: (fx, fy) of the view, px.
+        config: see :class:`MeasureConfig` (``max_slope_deg``, ``fill_sigma_px``).
+
+    Returns:
+        (area, label): (H - 1, W - 1) float64 area of each block whose four pixels belong to one object, mm^2
+        (its triangles; 0 across a depth jump; a hole's made-up area), NaN elsewhere; (H - 1, W - 1) int64
+        label of each block's top-left pixel (0 outside objects). An object's area is the sum of its blocks'.
+    """
+    fx, fy = (float(f) for f in focal_px)
+    lab = np.where(labels > 0, labels, 0).astype(np.int64)
+    has_point = finite_points(points_mm)
+    area = triangle_areas(points_mm, (fx, fy), config.max_slope_deg)
+    block = lab[:-1, :-1]
+    same = (block == lab[:-1, 1:]) & (block == lab[1:, :-1]) & (block == lab[1:, 1:]) & (block > 0)
+    four = same & has_point[:-1, :-1] & has_point[:-1, 1:] & has_point[1:, :-1] & has_point[1:, 1:]
+    good = four & np.isfinite(area)
+    holes = same & ~four
+    out = np.where(good, area, 0.0)
+    out[~same] = np.nan
+    ids = np.unique(block[holes])
+    if config.fill_sigma_px > 0:
+        made_up = _local_block_area(area, block, good, holes, ids, config.fill_sigma_px)
+    else:  # the object's mean block with four depths (those across a jump count 0)
+        n = int(block.max()) + 1
+        mean = np.bincount(block[good], area[good], minlength=n) / np.maximum(np.bincount(block[four], minlength=n), 1)
+        made_up = mean[block]
+    out[holes] = made_up[holes]
+    return out, block
+
+
 def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[float, float],
                     background_depth_mm: np.ndarray | None = None,
                     config: MeasureConfig = MeasureConfig()) -> tuple[ObjectMeasurement, ...]:
@@ -226,21 +263,11 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
     count = np.bincount(counted, minlength=n)
     sums = np.stack([np.bincount(counted, points[:, i], minlength=n) for i in range(3)], axis=1)
 
-    area = triangle_areas(points_mm, (fx, fy), config.max_slope_deg)
-    block = lab[:-1, :-1]
-    same = (block == lab[:-1, 1:]) & (block == lab[1:, :-1]) & (block == lab[1:, 1:]) & (block > 0)
-    four = same & has_point[:-1, :-1] & has_point[:-1, 1:] & has_point[1:, :-1] & has_point[1:, 1:]
-    blocks = np.bincount(block[same], minlength=n)
+    area, block = block_areas(points_mm, labels, (fx, fy), config)
+    inside = np.isfinite(area)
+    area_sum = np.bincount(block[inside], area[inside], minlength=n)
+    four = inside & has_point[:-1, :-1] & has_point[:-1, 1:] & has_point[1:, :-1] & has_point[1:, 1:]
     blocks_four = np.bincount(block[four], minlength=n)
-    good = four & np.isfinite(area)
-    area_sum = np.bincount(block[good], area[good], minlength=n)
-    if config.fill_sigma_px > 0:
-        holes = same & ~four
-        made_up = _local_block_area(area, block, good, holes, ids, config.fill_sigma_px)
-        area_sum += np.bincount(block[holes], made_up[holes], minlength=n)
-        scale = np.ones(n)  # every block counted already
-    else:
-        scale = blocks / np.maximum(blocks_four, 1)
 
     volume_sum = np.full(n, np.nan)
     volume_count = np.zeros(n)
@@ -265,7 +292,7 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
         centroid = sums[label] / c
         own = points_mm[(lab == label) & has_point].astype(np.float64)
         box_min, box_max = np.quantile(own, q, axis=0), np.quantile(own, 1 - q, axis=0)
-        area_mm2 = float(area_sum[label] * scale[label]) if blocks_four[label] else math.nan
+        area_mm2 = float(area_sum[label]) if blocks_four[label] else math.nan
         volume = (float(volume_sum[label] / volume_count[label] * pixels[label]) if volume_count[label]
                   else math.nan)
         out.append(ObjectMeasurement(int(label), int(pixels[label]), c, centroid, float(np.linalg.norm(centroid)),

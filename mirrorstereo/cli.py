@@ -358,7 +358,7 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
 
     from mirrorstereo.calib.simulated import simulated_calibration
     from mirrorstereo.config import resolve_config
-    from mirrorstereo.eval.objects import budget_table, objects_matcher, rows_to_json, scene_object_errors
+    from mirrorstereo.eval.objects import budget_table, objects_matcher, rows_to_json, scene_object_errors, slope_table
     from mirrorstereo.io.atomic import atomic_write_text
     from mirrorstereo.match import SgmConfig
     from mirrorstereo.rectify import rectification_maps
@@ -394,6 +394,9 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     print(f"{len(rows)} objects in {len(scenes)} scenes, matcher {name} (0..{matcher.max_disparity_px} px), "
           f"depth model {args.depth_model}: median |error|, objects within 5 %, worst")
     print(budget_table(rows))
+    print("area with the true labels, by the true surface's slope under each 2x2 block (cut: the truth's depth "
+          "jumps): mean share of the true area, and the error the estimate's blocks there add, median (mean abs)")
+    print(slope_table(rows))
     if rows:
         ious = [r.iou for r in rows]
         print(f"segmentation: mean IoU {np.mean(ious):.3f} against the true object ids (worst {min(ious):.3f})")

@@ -233,6 +233,7 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--json", tmp_path / "o.json")
     assert code == 0, err
     assert "3 objects in 1 scenes" in out and out.count("| all_true |") == 3
+    assert "by the true surface's slope" in out and all(f"| {band} |" in out for band in ("0-40", "70-90", "cut"))
     rows = json.loads((tmp_path / "o.json").read_text())
     assert sorted(r["kind"] for r in rows) == ["box", "cylinder", "sphere"]
     mean_iou = float(out.split("segmentation: mean IoU ")[1].split()[0])

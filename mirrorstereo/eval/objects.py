@@ -17,7 +17,13 @@ truth at a time, so a row says how much of an object's error that input carries:
   (``points_from_depth``): every error is ~0 unless the traced rays and the calibrated model disagree (a
   check of the harness).
 
-``mirrorstereo objects-check --seeds 100-129`` prints the table; the regression test of
+**The area by slope** splits the ``true_labels`` row's area error by the slope of the true surface under
+each 2x2 pixel block (the angle between its normal and its line of sight, :data:`SLOPE_BINS_DEG`, and the
+blocks the truth counts as depth jumps, ``cut``): how much of the true area each band holds, and how much
+the estimate's blocks there (measured or made up) add to the object's error. The bands' errors sum to
+the ``true_labels`` area error.
+
+``mirrorstereo objects-check --seeds 100-129`` prints the tables; the regression test of
 ``tests/recon/test_measure.py`` runs the same code on seeds 0 and 1.
 """
 
@@ -29,7 +35,8 @@ import numpy as np
 
 from mirrorstereo.match import MatcherConfig, SgmConfig
 from mirrorstereo.recon import (NEAR_MM, MeasureConfig, max_disparity_px, measure_objects, points_from_depth,
-                               reconstruct_frame)
+                               reconstruct_frame, triangle_areas)
+from mirrorstereo.recon.measure import block_areas
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.runtime.remap import RemapRectifier
@@ -42,6 +49,13 @@ from mirrorstereo.sim.truth import traced_rectified_truth
 KINDS = ("sphere", "box", "cylinder")
 QUANTITIES = ("distance", "area", "volume")
 VARIANTS = ("measured", "true_depth", "true_labels", "true_wall", "all_true")
+SLOPE_BINS_DEG = (0.0, 40.0, 60.0, 70.0, 90.0)  # bands of the true surface's slope; then "cut"
+
+
+def slope_bands() -> tuple[str, ...]:
+    """Names of the area-by-slope bands: ``0-40`` ... ``70-90`` (degrees), then ``cut``."""
+    edges = SLOPE_BINS_DEG
+    return tuple(f"{a:.0f}-{b:.0f}" for a, b in zip(edges[:-1], edges[1:])) + ("cut",)
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +71,8 @@ class ObjectErrors:
         errors: per depth model: {quantity: error} for ``distance``, ``area``, ``volume``.
         budget: per variant of :data:`VARIANTS`: {quantity: error}, on the first depth model.
         iou: intersection over union of the watershed's label it was matched with and its true pixels.
+        area_by_slope: per band of :func:`slope_bands`: {``share``: the band's part of the true area,
+            ``error``: what the estimate's blocks there add to the ``true_labels`` area error}, fractions.
     """
 
     seed: int
@@ -66,12 +82,48 @@ class ObjectErrors:
     errors: dict[str, dict[str, float]]
     budget: dict[str, dict[str, float]]
     iou: float
+    area_by_slope: dict[str, dict[str, float]]
 
 
 def objects_matcher(calib: RigCalibration, name: str = "sgm", sgm: SgmConfig = SgmConfig()) -> MatcherConfig:
     """The matcher the object figures are measured with: ``name`` over the range down to
     :data:`~mirrorstereo.recon.NEAR_MM`."""
     return MatcherConfig(name, max_disparity_px=max_disparity_px(calib, near_mm=NEAR_MM), sgm=sgm)
+
+
+def block_slope_deg(points_mm: np.ndarray) -> np.ndarray:
+    """(H - 1, W - 1) float64 angle between each 2x2 block's surface normal (its two triangles' summed) and
+    its line of sight, degrees (0: facing the camera; a block's area grows as 1 / cos of it); NaN where a
+    corner has no point."""
+    p = np.asarray(points_mm, np.float64)
+    p00, p01, p10, p11 = p[:-1, :-1], p[:-1, 1:], p[1:, :-1], p[1:, 1:]
+    normal = np.cross(p10 - p00, p11 - p00) + np.cross(p11 - p00, p01 - p00)
+    sight = p00 + p01 + p10 + p11
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cosine = np.abs(np.sum(normal * sight, -1)) / (np.linalg.norm(normal, axis=-1) * np.linalg.norm(sight, axis=-1))
+    return np.degrees(np.arccos(np.clip(cosine, 0.0, 1.0)))
+
+
+def _area_by_slope(true_points: np.ndarray, points: np.ndarray, labels: np.ndarray, focal: tuple[float, float],
+                   measure: MeasureConfig, true_area_mm2: dict[int, float]) -> dict[int, dict[str, dict[str, float]]]:
+    """{label: {band: {share, error}}}: the true and the estimated block areas on the same (true) labels,
+    split by the true surface's slope (see the module docstring)."""
+    truth, block = block_areas(true_points, labels, focal, measure)
+    estimate, _ = block_areas(points, labels, focal, measure)
+    slope = block_slope_deg(true_points)
+    jump = ~np.isfinite(triangle_areas(true_points, focal, measure.max_slope_deg))
+    band = np.searchsorted(np.asarray(SLOPE_BINS_DEG[1:-1]), np.nan_to_num(slope), side="right")
+    band[jump] = len(SLOPE_BINS_DEG) - 1  # "cut"
+    inside = np.isfinite(truth) & np.isfinite(estimate)
+    names = slope_bands()
+    n = int(block.max()) + 1
+    key = block[inside] * len(names) + band[inside]
+    true_sum = np.bincount(key, truth[inside], minlength=n * len(names)).reshape(n, len(names))
+    est_sum = np.bincount(key, estimate[inside], minlength=n * len(names)).reshape(n, len(names))
+    return {label: {name: {"share": float(true_sum[label, i] / total),
+                           "error": float((est_sum[label, i] - true_sum[label, i]) / total)}
+                    for i, name in enumerate(names)}
+            for label, total in true_area_mm2.items() if 0 < label < n}
 
 
 def _relative(estimate, truth) -> dict[str, float]:
@@ -156,6 +208,8 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         # the true depth through the estimate's own path (points_from_depth): 0 unless rays disagree
         "all_true": (by_label(points_from_depth(truth.depth_mm, calib), true_labels, wall), True),
     }
+    by_slope = _area_by_slope(truth.points_mm, points, true_labels, focal, measure,
+                              {tid: t.area_mm2 for tid, t in true.items()})
     score = match_objects(first.labels, ids)
     out = []
     for tid, pid, iou in zip(score.truth_ids, score.assignment, score.iou):
@@ -170,7 +224,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         budget = {name: _relative(found[tid if truth_labelled else pid], t)
                   for name, (found, truth_labelled) in variants.items()}
         out.append(ObjectErrors(seed, scene.objects[tid].kind, t.distance_mm, depth_error, errors, budget,
-                                float(iou)))
+                                float(iou), by_slope[tid]))
     return out
 
 
@@ -202,6 +256,24 @@ def budget_table(rows: list[ObjectErrors], within: float = 0.05) -> str:
                 median, inside, count, worst = summary[quantity][kind]
                 cells.append(f"{100 * median:.1f} %, {inside}/{count}, worst {100 * worst:.0f} %")
             lines.append(f"| {variant} | {quantity} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def slope_table(rows: list[ObjectErrors]) -> str:
+    """Markdown: per band of the true surface's slope, the mean share of the true area and the error the
+    estimate's blocks there add (median and mean |.|, % of the object's true area), per kind."""
+    lines = ["| true slope (deg) | all objects | sphere | box | cylinder |", "| --- | --- | --- | --- | --- |"]
+    for name in slope_bands():
+        cells = []
+        for kind in ("all",) + KINDS:
+            own = [r.area_by_slope[name] for r in rows if kind in ("all", r.kind)]
+            if not own:
+                cells.append("-")
+                continue
+            share = 100 * np.mean([b["share"] for b in own])
+            error = 100 * np.array([b["error"] for b in own])
+            cells.append(f"{share:.0f} % of the area, {np.median(error):+.1f} % (mean abs {np.mean(np.abs(error)):.1f} %)")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

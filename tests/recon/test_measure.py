@@ -114,6 +114,21 @@ def test_area_of_a_tilted_plane_patch_is_exact():
         assert np.all(np.isfinite(area) == carries_area)
 
 
+def test_block_slope_is_the_angle_between_the_normal_and_the_line_of_sight():
+    from mirrorstereo.eval.objects import block_slope_deg
+
+    tilt = 0.5  # rad, about the y axis
+    points = _plane_points(np.array([math.sin(tilt), 0.0, math.cos(tilt)]), 800.0)
+    slope = block_slope_deg(points)
+    centre = (int(CY), int(CX))  # the block at the principal point looks along the axis
+    assert slope[centre] == pytest.approx(math.degrees(tilt), abs=0.2)
+    # a block off to the side looks at the plane along a ray that leans toward (or away from) its normal
+    for col in (0, W - 2):
+        p = points[int(CY), col: col + 2].mean(0)
+        sight = math.degrees(math.atan2(p[0], p[2]))
+        assert slope[int(CY), col] == pytest.approx(abs(math.degrees(tilt) - sight), abs=0.3)
+
+
 def test_volume_of_a_box_against_a_wall_and_holes_are_made_up_for():
     # a box standing face-on against a wall 1000 mm away: its 100 mm deep front face at 900 mm covers
     # 30 x 40 px; the volume closed against the wall is the box's own: face area times depth
@@ -228,6 +243,12 @@ def test_rendered_objects_depth_distance_area_volume():
     for r in rows:  # the error budget's all-true row is the truth through the estimate's own path
         assert max(abs(e) for e in r.budget["all_true"].values()) < 1e-4, r.budget["all_true"]
         assert r.budget["measured"] == r.errors["pinhole"]
+        # the area by slope splits the true-labels row: shares of the true area and errors both add up
+        bands = r.area_by_slope.values()
+        assert sum(b["share"] for b in bands) == pytest.approx(1.0, abs=1e-9)
+        assert sum(b["error"] for b in bands) == pytest.approx(r.budget["true_labels"]["area"], abs=1e-9)
+        if r.kind == "sphere":  # of a sphere's cap to 80 deg, (cos 70 - cos 80) / (1 - cos 80) = 20 % lies beyond 70
+            assert r.area_by_slope["70-90"]["share"] > 0.1
     # depth: median relative error of each object's pixels within 1 % (the bound); seeds 0-9
     # (30 objects): median 0.27 %, 26 of 30 within 1 %, worst 2.1 % (a cylinder at 900 mm)
     assert pinhole["depth"].max() <= 0.01, pinhole["depth"]

@@ -74,7 +74,13 @@ def cmd_calibrate(args: argparse.Namespace) -> None:
     from mirrorstereo.rig.calibration import save_calibration
 
     check_writable(args.out)
+    if args.design_seed is not None and not args.fit_rig:
+        raise InputError("--design-seed: give --fit-rig RIG too (the seed moves that rig's design)")
     design = _load_rig(args.fit_rig) if args.fit_rig else None  # a bad rig file fails before the frames are read
+    if design is not None and args.design_seed is not None:
+        from mirrorstereo.calib.simulated import as_designed
+
+        design = as_designed(design, args.design_seed)
     paths = [Path(p) for p in args.images]
     frames = [read_image(p) for p in paths]
     options = CalibrationOptions(board_corners=args.board, square_mm=args.square_mm, model=args.model,
@@ -90,7 +96,8 @@ def cmd_calibrate(args: argparse.Namespace) -> None:
     print(f"stereo-left view: mirror {report.left_mirror}; baseline {report.baseline_mm:.2f} mm; "
           f"rectified size {calib.rectified_size[0]}x{calib.rectified_size[1]}")
     if design is not None:
-        print(f"rig fit from {design.name!r}: RMS ray angle {report.rig_fit_mrad:.3f} mrad "
+        moved = "" if args.design_seed is None else f" (moved by the design tolerances, seed {args.design_seed})"
+        print(f"rig fit from {design.name!r}{moved}: RMS ray angle {report.rig_fit_mrad:.3f} mrad "
               f"(depth model 'traced' available)")
     save_calibration(args.out, calib)
     print(f"wrote {args.out}")
@@ -512,6 +519,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fit-rig", default=None, metavar="RIG",
                    help="also fit the physical rig, starting from this rig file's design (its camera block: the "
                         "camera's own calibration), for --depth-model traced")
+    p.add_argument("--design-seed", type=int, default=None, metavar="N",
+                   help="with --fit-rig, for boards rendered through that same rig file: start the fit from the "
+                        "rig moved by the design tolerances (seeded), as the demo's calibration does, not from "
+                        "the rendered rig itself")
     p.add_argument("--out", required=True, help="calibration file to write (YAML)")
     p.set_defaults(func=cmd_calibrate)
 

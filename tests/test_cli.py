@@ -116,6 +116,9 @@ def test_calibrate_errors(tmp_path, capsys):
     code, _, err = run(capsys, "calibrate", tmp_path / "missing.png", "--board", "9x6", "--square-mm", "16",
                        "--out", out_file)
     assert code == 2 and "file not found" in _one_error_line(err)
+    code, _, err = run(capsys, "calibrate", blank, "--board", "9x6", "--square-mm", "16", "--design-seed", "1",
+                       "--out", out_file)
+    assert code == 2 and "give --fit-rig RIG too" in _one_error_line(err) and not out_file.exists()
 
 
 def test_rectify_errors(tmp_path, capsys):

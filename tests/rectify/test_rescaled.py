@@ -49,3 +49,21 @@ def test_bad_scale_is_refused(calib):
     for scale in (0.0, -1.0, float("nan"), 10.0):
         with pytest.raises(ValueError, match="scale"):
             calib.rescaled(scale)
+
+
+def test_the_rig_fit_traces_the_same_depth_at_half_resolution(calib):
+    # the shipped calibration carries a rig fit (calibrate --fit-rig --design-seed 1, as the demo's): its
+    # traced rays go through each view's own P_rect, so the half-resolution views trace the same points
+    assert calib.traced is not None and calib.traced.rms_mrad < 0.3
+    half = calib.rescaled(0.5)
+    w, h = calib.rectified_size
+    matched_full = np.full((h, w), 40.0, np.float32)  # a constant disparity: a smooth depth map
+    matched_half = np.full((h // 2, w // 2), (40.0 + calib.disparity_offset_px) * 0.5 - half.disparity_offset_px,
+                           np.float32)
+    full = depth_from_disparity(matched_full, np.ones((h, w), bool), calib, "traced")
+    half_depth = depth_from_disparity(matched_half, np.ones(matched_half.shape, bool), half, "traced")
+    # half pixel (x, y) is full position (2x + 0.5, 2y + 0.5), the centre of a 2 x 2 block
+    block = full[:h // 2 * 2, :w // 2 * 2].reshape(h // 2, 2, w // 2, 2).mean(axis=(1, 3))
+    both = np.isfinite(block) & np.isfinite(half_depth)
+    assert both.mean() > 0.5
+    np.testing.assert_allclose(half_depth[both], block[both], rtol=1e-3)

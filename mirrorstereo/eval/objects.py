@@ -272,7 +272,8 @@ def slope_table(rows: list[ObjectErrors]) -> str:
                 continue
             share = 100 * np.mean([b["share"] for b in own])
             error = 100 * np.array([b["error"] for b in own])
-            cells.append(f"{share:.0f} % of the area, {np.median(error):+.1f} % (mean abs {np.mean(np.abs(error)):.1f} %)")
+            cells.append(f"{share:.0f} % of the area, {np.median(error):+.1f} % "
+                         f"(mean abs {np.mean(np.abs(error)):.1f} %)")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

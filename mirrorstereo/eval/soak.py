@@ -138,7 +138,8 @@ def reconstruct_step(frame_path: str | os.PathLike, calib_path: str | os.PathLik
     calib = load_calibration(calib_path)
     frame = read_image(frame_path)
     rectifier = RemapRectifier(*rectification_maps(calib), frame_size=calib.frame_size)
-    config = MatcherConfig(name=matcher, max_disparity_px=max_disparity_px(calib, NEAR_MM if near_mm is None else near_mm))
+    near_mm = NEAR_MM if near_mm is None else near_mm
+    config = MatcherConfig(name=matcher, max_disparity_px=max_disparity_px(calib, near_mm))
 
     def step(frame_bgr: np.ndarray):
         with warnings.catch_warnings():

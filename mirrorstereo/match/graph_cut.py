@@ -25,7 +25,6 @@ Example:
 
 from __future__ import annotations
 
-
 import cv2
 import numpy as np
 

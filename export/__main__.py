@@ -39,7 +39,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     bundle.add_argument("--fill", choices=["scanline", "wls", "none"], default="scanline",
                         help="hole filling before refinement, as in training (default scanline)")
     bundle.add_argument("--near-mm", type=float, default=None,
-                        help="nearest depth of the rig's disparity range, mm (default: recon.NEAR_MM, 400)")
+                        help="nearest depth of the rig's disparity range, mm (default: recon.NEAR_MM, 330)")
     bundle.add_argument("--scale", type=float, default=1.0,
                         help="rectified size against the calibration's, e.g. 0.5 for a half-resolution bundle")
     bundle.add_argument("--train-config", default=None,

@@ -482,7 +482,7 @@ def _calibration_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-disparity", type=int, default=None,
                    help="disparity search range, px (default: the bundle's, else from --near-mm and the calibration)")
     p.add_argument("--near-mm", type=float, default=None,
-                   help="nearest depth to search, mm (default: recon.NEAR_MM, 400)")
+                   help="nearest depth to search, mm (default: recon.NEAR_MM, 330)")
 
 
 def build_parser() -> argparse.ArgumentParser:

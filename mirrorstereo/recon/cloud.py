@@ -53,11 +53,12 @@ DepthModel = Literal["pinhole", "mirror", "traced"]
 DEPTH_MODELS = ("pinhole", "mirror", "traced")
 
 # Nearest depth from the rectified left camera that the shipped commands search by default, mm. The
-# default rig's scenes put object centres 300 mm and more from the mirrors' edge (k = 150 mm behind it),
-# and an object's front comes up to its half extent nearer: the random acceptance scenes reach 388 mm
-# (seeds 0-9, 100-129), and their largest box could come to about 370 mm. On the default rig 400 mm
-# gives a range of 0..95 px, which reaches 353 mm (max_disparity_px rounds up to a multiple of 16).
-NEAR_MM = 400.0
+# default rig's scenes put object centres 300 mm and more from the mirrors' edge, and an object's front
+# comes up to its half extent nearer: over the random acceptance scenes of seeds 0-9, 100-129 and 200-299
+# (420 objects) the nearest surface is 332 mm away (seed 239's sphere), 4 fronts lie nearer than 353 mm
+# and 27 nearer than 405 mm. On the default rig 330 mm gives a range of 0..111 px, which reaches 313 mm
+# (max_disparity_px rounds up to a multiple of 16).
+NEAR_MM = 330.0
 
 
 def max_disparity_px(calib: RigCalibration, near_mm: float, multiple: int = 16) -> int:

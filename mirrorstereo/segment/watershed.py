@@ -178,8 +178,8 @@ def segmentation_for(matcher: MatcherConfig, config: WatershedConfig = Watershed
     :data:`ONE_PASS_RAMP_PX` where the matcher has no second left-right pass
     (:attr:`~mirrorstereo.match.MatcherConfig.one_pass`), else 0. With the bundle's one-pass edge SGM
     (traced depth, over 0..79 px), volumes within 5 %: seeds 0-9 27 -> 29 of 30 (worst 17.6 -> 7.7 %),
-    development seeds 100-129 81 -> 83 of 90 (5 px: 28/30, 82/90); over today's 0..95 px the worst volume
-    24.4 -> 8.5 % (within 5 %: 29 -> 28 of 30, development 85 and 85 of 90); with the two-pass SGM of
+    development seeds 100-129 81 -> 83 of 90 (5 px: 28/30, 82/90); over today's 0..111 px 28 -> 29 of 30
+    (worst 17.7 -> 8.5 %), development 85 and 85 of 90 (worst 7.2 -> 6.9 %); with the two-pass SGM of
     ``objects-check`` the same setting loses on the development seeds (88 -> 85 of 90), so it stays 0
     there.
     """

@@ -254,15 +254,15 @@ def test_rendered_objects_depth_distance_area_volume():
     assert pinhole["depth"].max() <= 0.01, pinhole["depth"]
     # distance of the centroid within 5 % (the issue's bound; seeds 0-9: all 30 within 2.2 %)
     assert pinhole["distance"].max() <= 0.05, pinhole["distance"]
-    # area and volume against the ray-traced truth, seeds 0-9: area median 3.7 %, 20/30 within 5 %,
-    # worst 28 % (a box); volume median 2.7 %, 21/30 within 5 %, worst 16 % (before holes took their
+    # area and volume against the ray-traced truth, seeds 0-9: area median 3.7 %, 19/30 within 5 %,
+    # worst 28 % (a box); volume median 2.6 %, 21/30 within 5 %, worst 16 % (before holes took their
     # neighbourhood's area, watershed lines went by colour and the wall was refitted as a cubic: area
     # 6.7 %, 11/30; volume 3.6 %, 19/30; before the occlusion band seeded the background: area 3.9 %,
     # 18/30; volume 3.0 %, 21/30). The issue's 5 % holds for the typical object, not for every
     # one: the matcher's disparity on tilted box faces comes in steps (its subpixel estimate clusters),
     # whose risers inflate the triangulated area (up to +54 % on development seeds), and it flattens the rims of
-    # curved objects. Seeds 0 and 1 here: area median 6.5 %, worst 27.5 %; volume median 2.3 %, worst
-    # 8.8 %. The bounds are those figures with margin, so a regression shows.
+    # curved objects. Seeds 0 and 1 here: area median 7.2 %, worst 27.9 %; volume median 1.8 %, worst
+    # 8.7 %. The bounds are those figures with margin, so a regression shows.
     assert np.median(pinhole["volume"]) <= 0.04 and pinhole["volume"].max() <= 0.12, pinhole["volume"]
     assert np.median(pinhole["area"]) <= 0.08 and pinhole["area"].max() <= 0.30, pinhole["area"]
     # the paper's formula, side by side (seeds 0-9: depth 29-64 % too near, median 55 %): no reading of
@@ -275,10 +275,11 @@ def test_rendered_objects_depth_distance_area_volume():
         assert r.errors["mirror"]["distance"] < -0.25  # always too near, by at least a quarter
     # the rig fit's rays (traced): the pinhole model's depth drifts with distance from the boards' depths
     # (mirrorstereo calib-check --held-out-depth), the physical rig's does not. Seeds 0-9: depth median
-    # 0.19 %, 30/30 within 1 %, worst 0.34 % (development seeds 100-129: 90/90, worst 0.41 %); distance
-    # median 0.2 %, worst 0.7 %; volume median 1.5 %, 29/30 within 5 %, worst 6.8 % (pinhole: 2.7 %, 21/30);
-    # area as the pinhole's (median 4.2 %, 18/30: the matcher's depth on the faces, not the geometry).
-    # Seeds 0 and 1: depth worst 0.25 %, distance worst 0.31 %, volume median 2.1 %, worst 4.0 %.
+    # 0.19 %, 30/30 within 1 %, worst 0.34 % (development seeds 100-129: 90/90, worst 0.40 %); distance
+    # median 0.2 %, worst 0.7 %; volume median 1.5 %, 29/30 within 5 %, worst 6.6 % (pinhole: 2.6 %, 21/30);
+    # area as the pinhole's (median 4.4 %, 18/30: the matcher's depth on the faces, not the geometry).
+    # Seeds 0 and 1: depth worst 0.25 %, distance worst 0.31 %, volume median 1.6 %, worst 3.8 %; area
+    # median 7.4 %, worst 31 %.
     traced = {q: np.abs([r.errors["traced"][q] for r in rows]) for q in ("distance", "area", "volume")}
     traced["depth"] = np.abs([r.depth["traced"] for r in rows])
     assert traced["depth"].max() <= 0.005, traced["depth"]
@@ -291,7 +292,7 @@ def test_the_main_jobs_range_reaches_the_nearest_acceptance_objects():
     # The shipped bundle's matcher (what `reconstruct` and `demo` search; `objects-check --bundle`): seed
     # 111's sphere comes to 388 mm (83.9 px matched disparity), nearer than the working range's near end
     # plus k (450 mm, 79 px), where the bundles once stopped: its front was cut off and its distance 9 %
-    # too far. recon.NEAR_MM (400 mm, 0..95 px) reaches it: +2.1 % (the edge SGM's one-pass check; the
+    # too far. recon.NEAR_MM (330 mm, 0..111 px) reaches it: +2.1 % (the edge SGM's one-pass check; the
     # two-pass SGM of the object figures: within 1 %).
     from mirrorstereo.eval.objects import scene_object_errors
     from mirrorstereo.recon import NEAR_MM, max_disparity_px

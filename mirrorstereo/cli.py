@@ -375,6 +375,8 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
 
     if args.json:
         check_writable(args.json)
+    if args.pictures:
+        check_writable(args.pictures, folder=True)
     # a bad scene or range fails now, not after the calibration
     scenes = [load_scene(resolve_config(args.scene, "scene"))] if args.scene else args.seeds
     _check_depth_range(args.board_depth, "--board-depth")
@@ -397,7 +399,7 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     rows = []
     for scene in tqdm(scenes, desc="scenes", unit="scene", disable=args.no_progress):
         rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher,
-                                    depth_models=(args.depth_model,))
+                                    depth_models=(args.depth_model,), pictures=args.pictures)
     print(f"{len(rows)} objects in {len(scenes)} scenes, matcher {name} (0..{matcher.max_disparity_px} px), "
           f"depth model {args.depth_model}: median |error|, objects within 5 %, worst")
     print(budget_table(rows))
@@ -407,6 +409,9 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     if rows:
         ious = [r.iou for r in rows]
         print(f"segmentation: mean IoU {np.mean(ious):.3f} against the true object ids (worst {min(ious):.3f})")
+    if args.pictures:
+        print(f"pictures of the objects more than 5 % off (green: label and truth, red: label only, blue: truth "
+              f"only, yellow tint: matcher holes): {args.pictures}")
     if args.json:
         atomic_write_text(args.json, json.dumps(rows_to_json(rows), indent=1))
 
@@ -588,6 +593,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="calibration boards' distances from the mirrors' edge, mm (default: the rig's working "
                         "range)")
     p.add_argument("--json", default=None, help="also write every object's errors to this JSON file")
+    p.add_argument("--pictures", default=None, metavar="DIR",
+                   help="write a picture of each object whose area or volume is more than 5 %% off: its label "
+                        "against the truth (seed<N>-<kind>.png)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_objects_check)
 

@@ -233,7 +233,8 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     _, calib, pose, _, _ = calibrated_chain("default")  # the session's calibration, not a second one
     monkeypatch.setattr("mirrorstereo.calib.simulated.simulated_calibration",
                         lambda rig, **_: SimulatedCalibration(calib, pose, tmp_path / "unused.yaml"))
-    code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--json", tmp_path / "o.json")
+    code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--json", tmp_path / "o.json",
+                         "--pictures", tmp_path / "pictures")
     assert code == 0, err
     assert "3 objects in 1 scenes" in out and out.count("| all_true |") == 3
     assert "by the true surface's slope" in out and all(f"| {band} |" in out for band in ("0-40", "70-90", "cut"))
@@ -244,6 +245,12 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     for r in rows:
         assert max(abs(e) for e in r["budget"]["all_true"].values()) < 1e-4
         assert abs(r["budget"]["measured"]["distance"]) < 0.05
+    # a picture for exactly the objects whose area or volume is more than 5 % off
+    off = {f"seed1-{r['kind']}.png" for r in rows
+           if max(abs(r["budget"]["measured"][q]) for q in ("area", "volume")) > 0.05}
+    assert off and {p.name for p in (tmp_path / "pictures").iterdir()} == off
+    picture = read_image(tmp_path / "pictures" / sorted(off)[0])
+    assert picture.ndim == 3 and picture.shape[1] > picture.shape[0] / 2
     # the main job's matcher: the shipped bundle's settings and range; a half-resolution bundle is refused
     from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
 

@@ -29,10 +29,14 @@ the ``true_labels`` area error.
 
 from __future__ import annotations
 
+import os
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 
+import cv2
 import numpy as np
 
+from mirrorstereo.io import write_image
 from mirrorstereo.match import MatcherConfig, SgmConfig
 from mirrorstereo.recon import (NEAR_MM, MeasureConfig, max_disparity_px, measure_objects, points_from_depth,
                                reconstruct_frame, triangle_areas)
@@ -126,6 +130,33 @@ def _area_by_slope(true_points: np.ndarray, points: np.ndarray, labels: np.ndarr
             for label, total in true_area_mm2.items() if 0 < label < n}
 
 
+def object_picture(left_bgr: np.ndarray, labels: np.ndarray, truth: np.ndarray, holes: np.ndarray,
+                   margin_px: int = 20, zoom: int = 3) -> np.ndarray:
+    """(h, w, 3) uint8 BGR picture of one object's label against its truth: the rectified left view around
+    both, darkened, with green where the label and the truth agree, red where the label took what is not
+    the object, blue where it missed the object, and the matcher's holes tinted yellow; the plain view beside it.
+
+    Args:
+        left_bgr: (H, W, 3) uint8 rectified left view.
+        labels, truth: (H, W) bool, the watershed's label of the object and the object's true pixels.
+        holes: (H, W) bool, where the matcher has no disparity.
+        margin_px: context around the two, px; zoom: nearest-neighbour enlargement.
+    """
+    rows, cols = np.nonzero(labels | truth)
+    if rows.size == 0:
+        return np.zeros((1, 1, 3), np.uint8)
+    height, width = labels.shape
+    box = (slice(max(rows.min() - margin_px, 0), min(rows.max() + margin_px + 1, height)),
+           slice(max(cols.min() - margin_px, 0), min(cols.max() + margin_px + 1, width)))
+    view = (left_bgr * 0.5).astype(np.uint8)
+    view[labels & truth] = (0, 160, 0)
+    view[labels & ~truth] = (0, 0, 255)
+    view[truth & ~labels] = (255, 0, 0)
+    view[holes] = (view[holes] * 0.6 + np.array([0, 200, 200]) * 0.4).astype(np.uint8)
+    pair = np.hstack([view[box], left_bgr[box]])
+    return cv2.resize(pair, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_NEAREST)
+
+
 def _relative(estimate, truth) -> dict[str, float]:
     return {"distance": estimate.distance_mm / truth.distance_mm - 1, "area": estimate.area_mm2 / truth.area_mm2 - 1,
             "volume": estimate.volume_mm3 / truth.volume_mm3 - 1}
@@ -163,7 +194,8 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                         rectifier: RemapRectifier, matcher: MatcherConfig, *,
                         depth_models: tuple[str, ...] = ("pinhole",), measure: MeasureConfig = MeasureConfig(),
                         segmentation: WatershedConfig | None = None,
-                        kinds: tuple[str, ...] = KINDS) -> list[ObjectErrors]:
+                        kinds: tuple[str, ...] = KINDS, pictures: str | os.PathLike | None = None,
+                        within: float = 0.05) -> list[ObjectErrors]:
     """Render a scene, reconstruct it, and compare every true object that the watershed found.
 
     Args:
@@ -175,6 +207,8 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         depth_models: ``pinhole`` and/or ``mirror``; the budget is computed on the first.
         measure: measurement settings, the same for the estimate and the truth.
         segmentation: watershed settings; None: the defaults for ``matcher``.
+        pictures: a folder: each object whose area or volume (first depth model) is more than ``within``
+            off gets ``seed<seed>-<kind>.png`` there (:func:`object_picture`).
 
     Returns:
         One :class:`ObjectErrors` per true object, in the scene's object order.
@@ -225,6 +259,11 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                   for name, (found, truth_labelled) in variants.items()}
         out.append(ObjectErrors(seed, scene.objects[tid].kind, t.distance_mm, depth_error, errors, budget,
                                 float(iou), by_slope[tid]))
+        if pictures is not None and max(abs(errors[depth_models[0]][q]) for q in ("area", "volume")) > within:
+            holes = ~first.disparity.valid & (first.labels >= 0)
+            Path(pictures).mkdir(parents=True, exist_ok=True)
+            write_image(Path(pictures) / f"seed{seed}-{out[-1].kind}.png",
+                        object_picture(first.left_bgr, first.labels == pid, ids == tid, holes))
     return out
 
 

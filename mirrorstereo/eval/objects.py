@@ -29,6 +29,7 @@ the ``true_labels`` area error.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -246,35 +247,38 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                               {tid: t.area_mm2 for tid, t in true.items()})
     score = match_objects(first.labels, ids)
     out = []
+    missed = dict.fromkeys(QUANTITIES, np.nan)  # an object the watershed did not find has no measurement
     for tid, pid, iou in zip(score.truth_ids, score.assignment, score.iou):
         t = true[tid]
         own = (ids == tid) & np.isfinite(truth.depth_mm)
         errors, depth_error = {}, {}
         for model, result in results.items():
-            m = {o.label: o for o in result.objects}[pid]
+            m = {o.label: o for o in result.objects}.get(pid)
             mask = own & np.isfinite(result.depth_mm)
             depth_error[model] = float(np.median(np.abs(result.depth_mm[mask] / truth.depth_mm[mask] - 1)))
-            errors[model] = _relative(m, t)
-        budget = {name: _relative(found[tid if truth_labelled else pid], t)
+            errors[model] = dict(missed) if m is None else _relative(m, t)
+        budget = {name: _relative(found[tid], t) if truth_labelled else
+                  (_relative(found[pid], t) if pid in found else dict(missed))
                   for name, (found, truth_labelled) in variants.items()}
         out.append(ObjectErrors(seed, scene.objects[tid].kind, t.distance_mm, depth_error, errors, budget,
                                 float(iou), by_slope[tid]))
-        if pictures is not None and max(abs(errors[depth_models[0]][q]) for q in ("area", "volume")) > within:
+        if pictures is not None and not all(abs(errors[depth_models[0]][q]) <= within for q in ("area", "volume")):
             holes = ~first.disparity.valid & (first.labels >= 0)
             Path(pictures).mkdir(parents=True, exist_ok=True)
             write_image(Path(pictures) / f"seed{seed}-{out[-1].kind}.png",
-                        object_picture(first.left_bgr, first.labels == pid, ids == tid, holes))
+                        object_picture(first.left_bgr, (first.labels == pid) & (pid > 0), ids == tid, holes))
     return out
 
 
 def summarise(rows: list[ObjectErrors], variant: str = "measured", within: float = 0.05) -> dict:
     """{quantity: {kind or ``all``: (median |error|, count within ``within``, count, worst |error|)}} of one
-    budget variant."""
+    budget variant; an object the watershed did not find counts as an infinite error."""
     out = {}
     for quantity in QUANTITIES:
         out[quantity] = {}
         for kind in ("all",) + KINDS:
             errors = np.abs([r.budget[variant][quantity] for r in rows if kind in ("all", r.kind)])
+            errors = np.where(np.isnan(errors), np.inf, errors)
             if errors.size:
                 out[quantity][kind] = (float(np.median(errors)), int(np.sum(errors <= within)), int(errors.size),
                                        float(errors.max()))
@@ -293,7 +297,8 @@ def budget_table(rows: list[ObjectErrors], within: float = 0.05) -> str:
                     cells.append("-")
                     continue
                 median, inside, count, worst = summary[quantity][kind]
-                cells.append(f"{100 * median:.1f} %, {inside}/{count}, worst {100 * worst:.0f} %")
+                cells.append(f"{100 * median:.1f} %, {inside}/{count}, "
+                             + ("worst: one not found" if math.isinf(worst) else f"worst {100 * worst:.0f} %"))
             lines.append(f"| {variant} | {quantity} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -306,3 +306,23 @@ def test_the_main_jobs_range_reaches_the_nearest_acceptance_objects():
     (sphere,) = [r for r in rows if r.kind == "sphere"]
     assert sphere.distance_mm < 420  # the scene still has its near object
     assert abs(sphere.errors["traced"]["distance"]) <= 0.05, sphere.errors["traced"]  # the bound
+
+
+def test_an_object_the_watershed_does_not_find_is_counted_not_a_crash(tmp_path):
+    # a segmentation that keeps no object (every marker below min_object_px): each true object is reported
+    # as not found (NaN errors, IoU 0; the rows labelled by the truth still measured), the tables count it
+    # outside every bound, and its picture shows only the truth
+    from mirrorstereo.eval.objects import budget_table, objects_matcher, scene_object_errors, summarise
+    from mirrorstereo.segment import WatershedConfig
+
+    rig, calib, pose, maps, rectifier = _setup()
+    rows = scene_object_errors(1, rig, calib, pose, rectifier, objects_matcher(calib),
+                               segmentation=WatershedConfig(min_object_px=10 ** 7), pictures=tmp_path)
+    assert len(rows) == 3
+    for r in rows:
+        assert r.iou == 0 and all(math.isnan(e) for e in r.errors["pinhole"].values())
+        assert math.isnan(r.budget["measured"]["area"]) and abs(r.budget["true_labels"]["distance"]) < 0.05
+    summary = summarise(rows)
+    assert summary["volume"]["all"][1:3] == (0, 3) and math.isinf(summary["volume"]["all"][3])
+    assert "worst: one not found" in budget_table(rows)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["seed1-box.png", "seed1-cylinder.png", "seed1-sphere.png"]

@@ -77,7 +77,7 @@ def _training_matcher(args: argparse.Namespace):
     from mirrorstereo.config import from_mapping
     from mirrorstereo.io.yamlio import load_yaml
     from mirrorstereo.match import MatcherConfig
-    from mirrorstereo.recon import NEAR_MM, max_disparity_px
+    from mirrorstereo.recon import max_disparity_px
     from mirrorstereo.rig.calibration import load_calibration
 
     data = load_yaml(args.train_config)
@@ -88,8 +88,7 @@ def _training_matcher(args: argparse.Namespace):
     calib = load_calibration(args.calib)
     if args.scale != 1.0:
         calib = calib.rescaled(args.scale)
-    matcher = dataclasses.replace(matcher, max_disparity_px=max_disparity_px(
-        calib, NEAR_MM if args.near_mm is None else args.near_mm))
+    matcher = dataclasses.replace(matcher, max_disparity_px=max_disparity_px(calib, args.near_mm))
     return matcher, settings.get("fill", args.fill)
 
 

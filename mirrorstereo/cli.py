@@ -200,7 +200,7 @@ class _Setup:
     """What ``reconstruct`` and ``stream`` run with: calibration, rectifier, matcher, refiner, bundle."""
 
     def __init__(self, args: argparse.Namespace, needed: bool) -> None:
-        from mirrorstereo.recon import NEAR_MM, max_disparity_px
+        from mirrorstereo.recon import max_disparity_px
         from mirrorstereo.rig.calibration import load_calibration
         from mirrorstereo.runtime.bundle import CALIBRATION_FILE, sha256_file
 
@@ -217,8 +217,7 @@ class _Setup:
         if own and args.matcher is None and args.max_disparity is None:
             self.matcher = bundle.matcher
         else:
-            near_mm = NEAR_MM if args.near_mm is None else args.near_mm
-            max_d = args.max_disparity or max_disparity_px(self.calib, near_mm)
+            max_d = args.max_disparity or max_disparity_px(self.calib, args.near_mm)
             self.matcher = _matcher(args.matcher or "sgm", max_d, None if args.no_refine else bundle)
         self.refiner = None
         if bundle is not None and not args.no_refine:

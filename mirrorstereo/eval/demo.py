@@ -26,7 +26,7 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
     from mirrorstereo.eval.metrics import bad, density, epe
     from mirrorstereo.eval.truth import rectified_truth
     from mirrorstereo.match import MatcherConfig
-    from mirrorstereo.recon import NEAR_MM, max_disparity_px, reconstruct_frame
+    from mirrorstereo.recon import max_disparity_px, reconstruct_frame
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.runtime.remap import RemapRectifier
     from mirrorstereo.sim.render import RenderOptions, render
@@ -40,7 +40,7 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
     log(f"render: scene {scene.name!r} through rig {rig.name!r} ({time.perf_counter() - t0:.2f} s)")
     maps = rectification_maps(calib)
     rectifier = RemapRectifier(*maps, frame_size=calib.frame_size)
-    config = MatcherConfig(name=matcher, max_disparity_px=max_disparity_px(calib, NEAR_MM))
+    config = MatcherConfig(name=matcher, max_disparity_px=max_disparity_px(calib))
     if bundle is not None and bundle.matcher.name == matcher:  # the input the model was trained on
         config = dataclasses.replace(bundle.matcher, max_disparity_px=config.max_disparity_px)
     refiner = None if bundle is None else bundle.refiner("auto", tuple(calib.rectified_size))

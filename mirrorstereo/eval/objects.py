@@ -39,8 +39,8 @@ import numpy as np
 
 from mirrorstereo.io import write_image
 from mirrorstereo.match import MatcherConfig, SgmConfig
-from mirrorstereo.recon import (NEAR_MM, MeasureConfig, max_disparity_px, measure_objects, points_from_depth,
-                               reconstruct_frame, triangle_areas)
+from mirrorstereo.recon import (MeasureConfig, max_disparity_px, measure_objects, points_from_depth, reconstruct_frame,
+                               triangle_areas)
 from mirrorstereo.recon.measure import block_areas
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
@@ -93,7 +93,7 @@ class ObjectErrors:
 def objects_matcher(calib: RigCalibration, name: str = "sgm", sgm: SgmConfig = SgmConfig()) -> MatcherConfig:
     """The matcher the object figures are measured with: ``name`` over the range down to
     :data:`~mirrorstereo.recon.NEAR_MM`."""
-    return MatcherConfig(name, max_disparity_px=max_disparity_px(calib, near_mm=NEAR_MM), sgm=sgm)
+    return MatcherConfig(name, max_disparity_px=max_disparity_px(calib), sgm=sgm)
 
 
 def block_slope_deg(points_mm: np.ndarray) -> np.ndarray:

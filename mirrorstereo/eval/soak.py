@@ -130,7 +130,7 @@ def reconstruct_step(frame_path: str | os.PathLike, calib_path: str | os.PathLik
 
     from mirrorstereo.io import read_image
     from mirrorstereo.match import MatcherConfig
-    from mirrorstereo.recon import NEAR_MM, max_disparity_px, reconstruct_frame
+    from mirrorstereo.recon import max_disparity_px, reconstruct_frame
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.rig.calibration import load_calibration
     from mirrorstereo.runtime.remap import RemapRectifier
@@ -138,7 +138,6 @@ def reconstruct_step(frame_path: str | os.PathLike, calib_path: str | os.PathLik
     calib = load_calibration(calib_path)
     frame = read_image(frame_path)
     rectifier = RemapRectifier(*rectification_maps(calib), frame_size=calib.frame_size)
-    near_mm = NEAR_MM if near_mm is None else near_mm
     config = MatcherConfig(name=matcher, max_disparity_px=max_disparity_px(calib, near_mm))
 
     def step(frame_bgr: np.ndarray):

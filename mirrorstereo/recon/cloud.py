@@ -61,9 +61,9 @@ DEPTH_MODELS = ("pinhole", "mirror", "traced")
 NEAR_MM = 330.0
 
 
-def max_disparity_px(calib: RigCalibration, near_mm: float, multiple: int = 16) -> int:
-    """Largest matched disparity a point ``near_mm`` from the left camera shows, rounded up to one below a
-    multiple of ``multiple``.
+def max_disparity_px(calib: RigCalibration, near_mm: float | None = None, multiple: int = 16) -> int:
+    """Largest matched disparity a point ``near_mm`` (None: :data:`NEAR_MM`) from the left camera shows,
+    rounded up to one below a multiple of ``multiple``.
 
     f B / near - offset (px), rounded up so that the search range 0..max, both ends included, holds a
     multiple of ``multiple`` disparities: SGBM's numDisparities (a multiple of 16) then wastes nothing.
@@ -75,6 +75,7 @@ def max_disparity_px(calib: RigCalibration, near_mm: float, multiple: int = 16) 
         >>> max_disparity_px(SimpleNamespace(focal_px=534.4, baseline_mm=82.0, disparity_offset_px=29.0), 400.0)
         95
     """
+    near_mm = NEAR_MM if near_mm is None else near_mm
     check_positive(near_mm, "near_mm")
     true_px = float(disparity_pinhole(np.array(near_mm), calib.focal_px, calib.baseline_mm))
     needed = true_px - calib.disparity_offset_px

@@ -364,7 +364,8 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
 
     from mirrorstereo.calib.simulated import simulated_calibration
     from mirrorstereo.config import resolve_config
-    from mirrorstereo.eval.objects import budget_table, objects_matcher, rows_to_json, scene_object_errors, slope_table
+    from mirrorstereo.eval.objects import (band_what_if_table, budget_table, objects_matcher, rows_to_json,
+                                           scene_object_errors, slope_table)
     from mirrorstereo.io.atomic import atomic_write_text
     from mirrorstereo.match import SgmConfig
     from mirrorstereo.rectify import rectification_maps
@@ -405,6 +406,9 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     print("area with the true labels, by the true surface's slope under each 2x2 block (cut: the truth's depth "
           "jumps): mean share of the true area, and the error the estimate's blocks there add, median (mean abs)")
     print(slope_table(rows))
+    print("objects whose area (true labels) would be within 5 % if the blocks of one band were exact, and if "
+          "that band were the only one in error (the bands' errors add up, and cancel)")
+    print(band_what_if_table(rows))
     if rows:
         ious = [r.iou for r in rows]
         print(f"segmentation: mean IoU {np.mean(ious):.3f} against the true object ids (worst {min(ious):.3f})")

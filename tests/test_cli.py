@@ -238,6 +238,8 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     assert code == 0, err
     assert "3 objects in 1 scenes" in out and out.count("| all_true |") == 3
     assert "by the true surface's slope" in out and all(f"| {band} |" in out for band in ("0-40", "70-90", "cut"))
+    assert "if the blocks of one band were exact" in out  # and its table: one row per band, 3 objects each
+    assert all(out.count(f"| {band} | exact ") == 1 for band in ("0-40", "70-90", "cut")) and "/3, alone " in out
     rows = json.loads((tmp_path / "o.json").read_text())
     assert sorted(r["kind"] for r in rows) == ["box", "cylinder", "sphere"]
     mean_iou = float(out.split("segmentation: mean IoU ")[1].split()[0])

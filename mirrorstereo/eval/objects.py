@@ -21,7 +21,11 @@ truth at a time, so a row says how much of an object's error that input carries:
 each 2x2 pixel block (the angle between its normal and its line of sight, :data:`SLOPE_BINS_DEG`, and the
 blocks the truth counts as depth jumps, ``cut``): how much of the true area each band holds, and how much
 the estimate's blocks there (measured or made up) add to the object's error. The bands' errors sum to
-the ``true_labels`` area error.
+the ``true_labels`` area error, so errors of opposite sign cancel: :func:`band_what_if` counts the
+objects that would be within 5 % with one band exact, and with that band the only error. On seeds 0-9
+and 100-129 (traced, two-pass SGM) the 70-90 degree band alone would put every sphere outside 5 %
+(0 of 40, all objects 37 of 120), while made exact it leaves 27 of 120 inside, fewer than the 68 with
+every band in error: the faces' excess and the steep rims' deficit cancel.
 
 ``mirrorstereo objects-check --seeds 100-129`` prints the tables; the regression test of
 ``tests/recon/test_measure.py`` runs the same code on seeds 0 and 1.
@@ -318,6 +322,37 @@ def slope_table(rows: list[ObjectErrors]) -> str:
             error = 100 * np.array([b["error"] for b in own])
             cells.append(f"{share:.0f} % of the area, {np.median(error):+.1f} % "
                          f"(mean abs {np.mean(np.abs(error)):.1f} %)")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def band_what_if(rows: list[ObjectErrors], within: float = 0.05) -> dict[str, dict[str, tuple[int, int, int]]]:
+    """{band: {kind or ``all``: (exact, alone, count)}}: how many objects' ``true_labels`` areas would lie
+    within ``within`` of the truth if that band's blocks were exact (the error less the band's), and if
+    it were the only band with an error (the band's error alone). The bands' errors add up to the area
+    error, so a band whose error others cancel shows as many objects inside as it is and few when alone."""
+    out = {}
+    for name in slope_bands():
+        out[name] = {}
+        for kind in ("all",) + KINDS:
+            own = [r for r in rows if kind in ("all", r.kind)]
+            if not own:
+                continue
+            band = np.array([r.area_by_slope[name]["error"] for r in own])
+            total = np.array([r.budget["true_labels"]["area"] for r in own])
+            out[name][kind] = (int(np.sum(np.abs(total - band) <= within)), int(np.sum(np.abs(band) <= within)),
+                               len(own))
+    return out
+
+
+def band_what_if_table(rows: list[ObjectErrors], within: float = 0.05) -> str:
+    """Markdown of :func:`band_what_if`: per band, objects within ``within`` with the band exact, and with
+    it the only error, per kind."""
+    counts = band_what_if(rows, within)
+    lines = ["| true slope (deg) | all objects | sphere | box | cylinder |", "| --- | --- | --- | --- | --- |"]
+    for name, by_kind in counts.items():
+        cells = [f"exact {by_kind[kind][0]}/{by_kind[kind][2]}, alone {by_kind[kind][1]}/{by_kind[kind][2]}"
+                 if kind in by_kind else "-" for kind in ("all",) + KINDS]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -326,3 +326,25 @@ def test_an_object_the_watershed_does_not_find_is_counted_not_a_crash(tmp_path):
     assert summary["volume"]["all"][1:3] == (0, 3) and math.isinf(summary["volume"]["all"][3])
     assert "worst: one not found" in budget_table(rows)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["seed1-box.png", "seed1-cylinder.png", "seed1-sphere.png"]
+
+
+def test_band_what_if_counts_objects_with_one_band_exact_and_with_one_band_alone():
+    # two objects whose bands cancel (+6 % faces, -6 % rims: the total is inside 5 %) and one whose rims
+    # alone are wrong (-8 %): with the rims exact the first two fall out and the third comes in; the rims
+    # alone put all three out
+    from mirrorstereo.eval.objects import ObjectErrors, band_what_if, band_what_if_table, slope_bands
+
+    def row(kind, errors):
+        bands = {name: {"share": 0.2, "error": errors.get(name, 0.0)} for name in slope_bands()}
+        total = sum(b["error"] for b in bands.values())
+        return ObjectErrors(0, kind, 500.0, {}, {}, {"true_labels": {"area": total}}, 1.0, bands)
+
+    rows = [row("sphere", {"0-40": 0.06, "70-90": -0.06}), row("cylinder", {"0-40": 0.06, "70-90": -0.06}),
+            row("sphere", {"70-90": -0.08})]
+    counts = band_what_if(rows)
+    assert counts["70-90"]["all"] == (1, 0, 3)  # exact: +6, +6, 0; alone: -6, -6, -8
+    assert counts["0-40"]["all"] == (0, 1, 3)   # exact: -6, -6, -8; alone: +6, +6, 0
+    assert counts["40-60"]["all"] == (2, 3, 3)  # a band without error: the totals as they are; alone 0
+    assert counts["70-90"]["sphere"] == (1, 0, 2) and "box" not in counts["70-90"]
+    table = band_what_if_table(rows)
+    assert "| 70-90 | exact 1/3, alone 0/3 | exact 1/2, alone 0/2 | - | exact 0/1, alone 0/1 |" in table

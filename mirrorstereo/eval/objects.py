@@ -307,10 +307,13 @@ def budget_table(rows: list[ObjectErrors], within: float = 0.05) -> str:
     return "\n".join(lines)
 
 
+_BAND_HEADER = ("| true slope (deg) | all objects | sphere | box | cylinder |", "| --- | --- | --- | --- | --- |")
+
+
 def slope_table(rows: list[ObjectErrors]) -> str:
     """Markdown: per band of the true surface's slope, the mean share of the true area and the error the
     estimate's blocks there add (median and mean |.|, % of the object's true area), per kind."""
-    lines = ["| true slope (deg) | all objects | sphere | box | cylinder |", "| --- | --- | --- | --- | --- |"]
+    lines = list(_BAND_HEADER)
     for name in slope_bands():
         cells = []
         for kind in ("all",) + KINDS:
@@ -330,7 +333,7 @@ def band_what_if(rows: list[ObjectErrors], within: float = 0.05) -> dict[str, di
     """{band: {kind or ``all``: (exact, alone, count)}}: how many objects' ``true_labels`` areas would lie
     within ``within`` of the truth if that band's blocks were exact (the error less the band's), and if
     it were the only band with an error (the band's error alone). The bands' errors add up to the area
-    error, so a band whose error others cancel shows as many objects inside as it is and few when alone."""
+    error: where other bands cancel a band's error, few objects are inside with it made exact or alone."""
     out = {}
     for name in slope_bands():
         out[name] = {}
@@ -349,7 +352,7 @@ def band_what_if_table(rows: list[ObjectErrors], within: float = 0.05) -> str:
     """Markdown of :func:`band_what_if`: per band, objects within ``within`` with the band exact, and with
     it the only error, per kind."""
     counts = band_what_if(rows, within)
-    lines = ["| true slope (deg) | all objects | sphere | box | cylinder |", "| --- | --- | --- | --- | --- |"]
+    lines = list(_BAND_HEADER)
     for name, by_kind in counts.items():
         cells = [f"exact {by_kind[kind][0]}/{by_kind[kind][2]}, alone {by_kind[kind][1]}/{by_kind[kind][2]}"
                  if kind in by_kind else "-" for kind in ("all",) + KINDS]

@@ -6,7 +6,10 @@ significantly nearer. Sure foreground is the strongly nearer part, cut along dis
 objects that touch in the image stay two) and shrunk; sure background the part on the surface, shrunk;
 the band between them is left to ``cv2.watershed``, which floods it along the image. With a frame of the
 empty rig (``background_bgr``), the colour difference to it sharpens both markers and the flooding.
-Once the objects are labelled, the background surface is refitted on the background's own pixels at
+Without one, each flooded label is then refined by GrabCut on the view's colours
+(:func:`_refine_by_colour`): the flooding stops at an object's strongest inner edge, on a box often the
+crease to a side face the right view cannot see, and colour models of the object and of the wall around
+it take the face back. Once the objects are labelled, the background surface is refitted on the background's own pixels at
 ``refit_order`` (the surface the volumes close against).
 
 Holes of the matcher are filled with the farther of their row neighbours
@@ -101,6 +104,20 @@ class WatershedConfig:
             background.
         smooth_px: sigma of the Gaussian that smooths the image the watershed floods, px (0: none).
         seed: seeds the robust background fit.
+        grabcut_iterations: without a background frame, each object's label is refined by GrabCut
+            (``cv2.grabCut``: colour models of the object and its surroundings, a graph cut along the
+            image's edges) around it, :func:`_refine_by_colour`; this many iterations (0: the watershed's
+            labels as they are). The flooding stops at the strongest edge between the markers, which on a
+            box is often the crease to a side face the right view cannot see (a hole, no marker): the
+            face is lost to the background. With the box's colours it is not. ``objects-check`` (two-pass
+            SGM, traced depth), seeds 0-9 / 100-129 / 200-299: volumes within 5 % 29 -> 30 of 30 / 88 ->
+            88 of 90 / 290 -> 295 of 300 (seeds 219 and 272's boxes -16.5 / -14.9 % -> -3.9 / -3.2 %, test
+            seed 3's cylinder +6.6 -> +2.8 %), distances 299 -> 300 of 300 on 200-299, areas 18 -> 19 /
+            50 -> 49 / 156 -> 153, mean IoU 0.966 / 0.965 / 0.962 -> 0.974 / 0.974 / 0.973. The main
+            job's one-pass SGM (``--bundle mirrorstereo/models/default``): volumes 29 -> 29 (worst 8.5 ->
+            5.1 %) / 85 -> 89 / 280 -> 287 (worst 21 -> 10 %), areas 16 -> 18 / 50 -> 46 / 159 -> 161.
+            About 50 ms a frame (170 against 126 ms for the whole segmentation, this machine).
+        grabcut_margin_px: the box GrabCut works in: the object's label widened by this, px.
         refit_order: order (1, 2 or 3) of the background surface refitted, after labelling, on the pixels
             labelled background (:func:`~mirrorstereo.segment.background.refit_background_surface`);
             the returned ``background`` is that surface. 3: on development seeds 100-109 the volumes
@@ -124,6 +141,8 @@ class WatershedConfig:
     occlusion_band: bool = True
     occlusion_margin_px: float = 2.0
     occlusion_ramp_px: int = 0
+    grabcut_iterations: int = 4
+    grabcut_margin_px: int = 15
 
     def __post_init__(self) -> None:
         if self.background_order not in (1, 2):
@@ -135,7 +154,7 @@ class WatershedConfig:
             raise ValueError(f"background_px ({self.background_px}) must be below foreground_px "
                              f"({self.foreground_px})")
         for name in ("foreground_erode_px", "background_erode_px", "min_object_px", "hole_margin_px",
-                     "occlusion_ramp_px"):
+                     "occlusion_ramp_px", "grabcut_iterations", "grabcut_margin_px"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {value!r}")
@@ -316,6 +335,58 @@ def _lines_by_colour(left_bgr: np.ndarray, markers: np.ndarray, lines: np.ndarra
     return np.where(to_object, beside, grown).astype(np.int32)
 
 
+def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.ndarray, near_px: np.ndarray,
+                      config: WatershedConfig) -> np.ndarray:
+    """(H, W) int32 labels with each object's label refined by GrabCut (``cv2.grabCut``) in a box around it.
+
+    Per object, in its label's bounding box widened by ``grabcut_margin_px``: sure object is the label
+    shrunk by ``foreground_erode_px`` where the disparity stands ``foreground_px`` in front of the
+    background; probably object the rest of the label; sure background the wall measured on the
+    background surface (within ``background_px``), the other objects and the pixels without data;
+    probably background the rest, holes included. GrabCut fits colour models to both and cuts along the
+    image's edges; the object keeps the parts connected to its sure part, and takes only pixels no object
+    holds yet. Objects are refined in label order.
+
+    The occlusion band is not sure background here: sized from the first measured object pixel, it
+    reaches over a side face turned away from the right view, the face this step is there to recover
+    (with it: held-out volumes within 5 % 291 of 300, without 295).
+
+    Args:
+        left_bgr: (H, W, 3) uint8 BGR rectified left view.
+        labels: (H, W) int32: -1 no data, 0 background, 1..N objects.
+        measured: (H, W) bool, where the matcher measured a disparity (and the view has data).
+        near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
+        config: uses ``grabcut_iterations``, ``grabcut_margin_px``, ``foreground_erode_px``,
+            ``foreground_px``, ``background_px`` and ``seed``.
+    """
+    out = labels.copy()
+    height, width = labels.shape
+    margin = config.grabcut_margin_px
+    wall = measured & (near_px <= config.background_px)
+    for label in np.unique(labels[labels > 0]):  # a loop over objects, each on its box
+        rows, cols = np.nonzero(labels == label)
+        box = (slice(max(rows.min() - margin, 0), min(rows.max() + margin + 1, height)),
+               slice(max(cols.min() - margin, 0), min(cols.max() + margin + 1, width)))
+        own = out[box] == label
+        core = _erode(own, config.foreground_erode_px) & measured[box] & (near_px[box] >= config.foreground_px)
+        mask = np.where(own, cv2.GC_PR_FGD, cv2.GC_PR_BGD).astype(np.uint8)
+        mask[wall[box] & ~own] = cv2.GC_BGD
+        mask[(out[box] < 0) | ((out[box] > 0) & ~own)] = cv2.GC_BGD
+        mask[core] = cv2.GC_FGD
+        if not core.any() or not (mask == cv2.GC_BGD).any():
+            continue
+        cv2.setRNGSeed(config.seed)  # its colour models start from k-means on OpenCV's global generator
+        cv2.grabCut(np.ascontiguousarray(left_bgr[box]), mask, None, np.zeros((1, 65)), np.zeros((1, 65)),
+                    config.grabcut_iterations, cv2.GC_INIT_WITH_MASK)
+        found = (mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)
+        _, parts = cv2.connectedComponents(found.astype(np.uint8), connectivity=4)
+        found &= np.isin(parts, np.unique(parts[core & found]))
+        region = out[box]
+        region[own & ~found] = BACKGROUND
+        region[found & (region == BACKGROUND)] = label
+    return out
+
+
 def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: WatershedConfig = WatershedConfig(), *,
                     data_mask: np.ndarray | None = None, background_bgr: np.ndarray | None = None) -> Segmentation:
     """Label the objects standing in front of the background of a rectified left view.
@@ -411,6 +482,8 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
     markers = np.where(lines, _lines_by_colour(left_bgr, markers, lines, grown), markers)
     labels = np.where(markers >= _WS_FIRST_OBJECT, markers - (_WS_FIRST_OBJECT - 1), BACKGROUND)
     labels = np.where(data, labels, NO_DATA).astype(np.int32)
+    if difference is None and config.grabcut_iterations > 0:
+        labels = _refine_by_colour(left_bgr, labels, measured, near, config)
     surface = refit_background_surface(surface, disparity.disparity_px, measured & (labels == BACKGROUND),
                                        order=config.refit_order, inlier_px=config.inlier_px)
     return Segmentation(labels, n_objects, surface, residual)

@@ -160,7 +160,8 @@ def test_match_objects_is_one_to_one_and_counts_false_positives():
 
 @pytest.mark.parametrize("field, value", [("background_order", 3), ("foreground_px", 0.5),
                                           ("min_object_px", -1), ("smooth_px", -1.0), ("refit_order", 4),
-                                          ("occlusion_margin_px", -1.0)])
+                                          ("occlusion_margin_px", -1.0), ("grabcut_iterations", -1),
+                                          ("grabcut_margin_px", 1.5)])
 def test_config_rejects_values_that_cannot_work(field, value):
     with pytest.raises(ValueError, match=field):
         WatershedConfig(**{field: value})
@@ -209,6 +210,45 @@ def test_segmentation_for_a_matcher_ramps_only_without_a_second_pass():
     assert segmentation_for(one_pass, WatershedConfig(edge_px=4.0)).edge_px == 4.0  # the rest is kept
 
 
+
+def _smooth_noise(rng, shape, sigma_px=2.0):
+    import cv2
+
+    noise = cv2.GaussianBlur(rng.normal(0, 1, shape).astype(np.float32), (0, 0), sigma_px)
+    return (noise - noise.mean()) / noise.std()
+
+
+def test_grabcut_gives_an_object_its_shaded_side_face_and_not_the_wall():
+    # a box whose side face (columns 30-39, the box's colours in shade) the right view cannot see: it is a
+    # hole with the band before it, and the label holds the front face only, as the flooding leaves it
+    # when it stops at the crease. GrabCut's colour models give the face back, and no wall.
+    import cv2
+
+    from mirrorstereo.segment.watershed import _refine_by_colour
+
+    rng = np.random.default_rng(3)
+    wall = np.array([150, 110, 90]) + 25 * _smooth_noise(rng, (H, W))[..., None]  # bluish grey, BGR
+    face = np.array([60, 200, 210]) * (0.75 + 0.15 * _smooth_noise(rng, (H, W)))[..., None]  # yellow
+    image = wall.copy()
+    image[20:70, 40:90] = face[20:70, 40:90]
+    image[20:70, 30:40] = 0.7 * face[20:70, 30:40]
+    image = np.clip(image, 0, 255).astype(np.uint8)
+    labels = np.zeros((H, W), np.int32)
+    labels[20:70, 40:90] = 1
+    measured = np.ones((H, W), bool)
+    measured[20:70, 22:40] = False  # the band and the side face
+    near = np.where(labels > 0, 20.0, 0.0).astype(np.float32)
+    refined = _refine_by_colour(image, labels, measured, near, WatershedConfig())
+    assert (refined[20:70, 30:40] == 1).mean() > 0.95  # the side face
+    assert np.all(refined[20:70, 40:90] == 1)  # the front face stays
+    assert np.all(refined[:, :30] == 0) and np.all(refined[:, 90:] == 0) and np.all(refined[:20] == 0)
+    cv2.setRNGSeed(99)  # GrabCut's k-means draws on OpenCV's global generator: the result must not
+    cv2.randu(np.zeros(8), 0, 1)
+    np.testing.assert_array_equal(_refine_by_colour(image, labels, measured, near, WatershedConfig()), refined)
+    # nothing measured in front of the wall: no sure object to model, the label is left as it is
+    np.testing.assert_array_equal(_refine_by_colour(image, labels, measured, np.zeros_like(near), WatershedConfig()),
+                                  labels)
+
 # ------------------------------------------------------------------------------------------------
 # Rendered scenes through the default rig and its calibration (made by the calibrate stage).
 
@@ -240,8 +280,10 @@ def test_rendered_scenes_mean_iou():
 
 
 def test_occlusion_band_keeps_the_wall_an_object_hides_from_the_right_view():
-    # seed 6 (a sphere, a box, a cylinder): without the band, 526 wall pixels the right view cannot see
-    # flood into the objects (the sphere's volume +4.5 %); with it 342, and one object pixel more is lost
+    # seed 6 (a sphere, a box, a cylinder), the watershed's labels alone (no GrabCut): without the band,
+    # 526 wall pixels the right view cannot see flood into the objects (the sphere's volume +4.5 %); with
+    # it 342, and one object pixel more is lost. GrabCut after it (the default) takes the leak to 131
+    # and the wall in objects from 421 to 189 pixels, for 21 object pixels more lost (137 -> 158)
     from mirrorstereo.eval.truth import rectified_truth
     from mirrorstereo.recon import max_disparity_px, reconstruct_frame
     from mirrorstereo.sim.random_scene import random_object_scene
@@ -256,20 +298,26 @@ def test_occlusion_band_keeps_the_wall_an_object_hides_from_the_right_view():
     left = rectified_truth(frame.points_mm, frame.object_id, calib, maps[0], pose)
     right = rectified_truth(frame.points_mm, frame.object_id, calib, maps[1], pose)
     hidden_wall = occluded_in_right(left.disparity_px, right.disparity_px) & (left.object_id == 0)
-    leaked, lost = {}, {}
-    for band in (False, True):
-        labels = segment_objects(result.left_bgr, result.disparity, WatershedConfig(occlusion_band=band)).labels
-        leaked[band] = int((hidden_wall & (labels > 0)).sum())
-        lost[band] = int(((left.object_id > 0) & (labels == 0)).sum())
+    leaked, lost, wall = {}, {}, {}
+    configs = {False: WatershedConfig(occlusion_band=False, grabcut_iterations=0),
+               True: WatershedConfig(occlusion_band=True, grabcut_iterations=0), "grabcut": WatershedConfig()}
+    for key, config in configs.items():
+        labels = segment_objects(result.left_bgr, result.disparity, config).labels
+        leaked[key] = int((hidden_wall & (labels > 0)).sum())
+        lost[key] = int(((left.object_id > 0) & (labels == 0)).sum())
+        wall[key] = int(((left.object_id == 0) & (labels > 0)).sum())
     assert leaked[False] > 300, leaked  # the scene does leak without the band
     assert leaked[True] < 0.75 * leaked[False], leaked
     assert lost[True] <= 1.05 * lost[False], lost
+    assert leaked["grabcut"] < 0.5 * leaked[True] and wall["grabcut"] < 0.6 * wall[True], (leaked, wall)
+    assert lost["grabcut"] <= 1.25 * lost[True], lost
 
 
 def test_occlusion_ramp_keeps_the_wall_a_one_pass_matcher_ramps_an_object_into():
     # the bundle's one-pass edge SGM on seed 5: its box's disparity ramps down into the band the box
     # hides from the right view; without the ramp setting 782 of those wall pixels end up in objects, with
-    # it 480, for 23 object pixels more lost (73 -> 96)
+    # it 480, for 23 object pixels more lost (73 -> 96), the watershed's labels alone. GrabCut after it
+    # (the default): 184 leaked, 51 lost
     import dataclasses
 
     from mirrorstereo.eval.truth import rectified_truth
@@ -290,11 +338,16 @@ def test_occlusion_ramp_keeps_the_wall_a_one_pass_matcher_ramps_an_object_into()
     right = rectified_truth(frame.points_mm, frame.object_id, calib, maps[1], pose)
     hidden_wall = occluded_in_right(left.disparity_px, right.disparity_px) & (left.object_id == 0)
     leaked, lost = {}, {}
-    for ramp in (0, segmentation_for(matcher).occlusion_ramp_px):
-        labels = segment_objects(result.left_bgr, result.disparity, WatershedConfig(occlusion_ramp_px=ramp)).labels
+    ramps = (0, segmentation_for(matcher).occlusion_ramp_px)
+    for ramp in ramps:
+        labels = segment_objects(result.left_bgr, result.disparity,
+                                 WatershedConfig(occlusion_ramp_px=ramp, grabcut_iterations=0)).labels
         leaked[ramp] = int((hidden_wall & (labels > 0)).sum())
         lost[ramp] = int(((left.object_id > 0) & (labels == 0)).sum())
-    (none, ramped) = leaked
+    none, ramped = ramps
     assert leaked[none] > 600, leaked  # the scene does leak without it
     assert leaked[ramped] < 0.75 * leaked[none], leaked
     assert leaked[none] - leaked[ramped] > 3 * (lost[ramped] - lost[none]), (leaked, lost)
+    labels = segment_objects(result.left_bgr, result.disparity, segmentation_for(matcher)).labels  # with GrabCut
+    assert int((hidden_wall & (labels > 0)).sum()) < 0.5 * leaked[ramped], leaked
+    assert int(((left.object_id > 0) & (labels == 0)).sum()) <= lost[ramped], lost

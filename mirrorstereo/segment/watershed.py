@@ -116,7 +116,11 @@ class WatershedConfig:
             50 -> 49 / 156 -> 153, mean IoU 0.966 / 0.965 / 0.962 -> 0.974 / 0.974 / 0.973. The main
             job's one-pass SGM (``--bundle mirrorstereo/models/default``): volumes 29 -> 29 (worst 8.5 ->
             5.1 %) / 85 -> 89 / 280 -> 287 (worst 21 -> 10 %), areas 16 -> 18 / 50 -> 46 / 159 -> 161.
-            About 50 ms a frame (170 against 126 ms for the whole segmentation, this machine).
+            It costs time: the segment stage of ``mirrorstereo bench pipeline`` 110 -> 161 ms with the
+            full-resolution bundle, 31 -> 66 ms with the half-resolution one (this machine, minutes
+            apart). One iteration ties with four on the development seeds (volumes 88 of 90, IoU 0.974)
+            for 19 ms less a frame, but stops short of the cut: test seed 3's cylinder +5.4 %, held-out
+            volumes 294, the main job's 289 of 300.
         grabcut_margin_px: the box GrabCut works in: the object's label widened by this, px.
         refit_order: order (1, 2 or 3) of the background surface refitted, after labelling, on the pixels
             labelled background (:func:`~mirrorstereo.segment.background.refit_background_surface`);

@@ -262,7 +262,9 @@ def test_rendered_objects_depth_distance_area_volume():
     # one: the matcher's disparity on tilted box faces comes in steps (its subpixel estimate clusters),
     # whose risers inflate the triangulated area (up to +54 % on development seeds), and it flattens the rims of
     # curved objects. Seeds 0 and 1 here: area median 7.2 %, worst 27.9 %; volume median 1.8 %, worst
-    # 8.7 %. The bounds are those figures with margin, so a regression shows.
+    # 8.7 % (with GrabCut refining the labels: area 6.9 %, 26.8 %; volume 1.6 %, 9.4 %; seeds 0-9 area
+    # 4.3 %, 19/30, volume 2.0 %, 20/30, worst 17 %). The bounds are those figures with margin, so a
+    # regression shows.
     assert np.median(pinhole["volume"]) <= 0.04 and pinhole["volume"].max() <= 0.12, pinhole["volume"]
     assert np.median(pinhole["area"]) <= 0.08 and pinhole["area"].max() <= 0.30, pinhole["area"]
     # the paper's formula, side by side (seeds 0-9: depth 29-64 % too near, median 55 %): no reading of
@@ -279,7 +281,9 @@ def test_rendered_objects_depth_distance_area_volume():
     # median 0.2 %, worst 0.7 %; volume median 1.5 %, 29/30 within 5 %, worst 6.6 % (pinhole: 2.6 %, 21/30);
     # area as the pinhole's (median 4.4 %, 18/30: the matcher's depth on the faces, not the geometry).
     # Seeds 0 and 1: depth worst 0.25 %, distance worst 0.31 %, volume median 1.6 %, worst 3.8 %; area
-    # median 7.4 %, worst 31 %.
+    # median 7.4 %, worst 31 %. With GrabCut refining the labels, seeds 0-9: volume 1.6 %, 30/30, worst
+    # 4.9 %, area 3.5 %, 19/30; seeds 0 and 1: distance worst 0.4 %, volume 1.3 %, worst 4.5 %, area 7.3 %,
+    # worst 29.9 %.
     traced = {q: np.abs([r.errors["traced"][q] for r in rows]) for q in ("distance", "area", "volume")}
     traced["depth"] = np.abs([r.depth["traced"] for r in rows])
     assert traced["depth"].max() <= 0.005, traced["depth"]

@@ -9,8 +9,8 @@ empty rig (``background_bgr``), the colour difference to it sharpens both marker
 Without one, each flooded label is then refined by GrabCut on the view's colours
 (:func:`_refine_by_colour`): the flooding stops at an object's strongest inner edge, on a box often the
 crease to a side face the right view cannot see, and colour models of the object and of the wall around
-it take the face back. Once the objects are labelled, the background surface is refitted on the background's own pixels at
-``refit_order`` (the surface the volumes close against).
+it take the face back. Once the objects are labelled, the background surface is refitted on the
+background's own pixels at ``refit_order`` (the surface the volumes close against).
 
 Holes of the matcher are filled with the farther of their row neighbours
 (:func:`~mirrorstereo.match.fill_scanline_background`, with the background surface closing each row's

@@ -12,7 +12,7 @@ from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.fill import FILLS, fill_holes, fill_scanline_background, fill_wls
 from mirrorstereo.match.graph_cut import graphcut
 from mirrorstereo.match.local import sad, ssd
-from mirrorstereo.match.matcher import match
+from mirrorstereo.match.matcher import check_left_right, match
 from mirrorstereo.match.semiglobal import from_fixed_point, sgm, to_fixed_point
 
 __all__ = [
@@ -21,6 +21,7 @@ __all__ = [
     "GraphCutConfig",
     "MatcherConfig",
     "SgmConfig",
+    "check_left_right",
     "fill_holes",
     "fill_scanline_background",
     "fill_wls",

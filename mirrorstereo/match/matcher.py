@@ -17,6 +17,7 @@ import numpy as np
 
 from mirrorstereo.check import InputError, ShapeError, check_shape
 from mirrorstereo.match.config import MatcherConfig
+from mirrorstereo.match.consistency import left_right_check
 from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.graph_cut import graphcut
 from mirrorstereo.match.local import sad, ssd
@@ -55,3 +56,29 @@ def match(left_bgr: np.ndarray, right_bgr: np.ndarray, config: MatcherConfig) ->
         raise InputError(f"left_bgr: size {height}x{width} px is smaller than the {config.window_size_px} px "
                          f"window")
     return _MATCHERS[config.name](np.ascontiguousarray(left_bgr), np.ascontiguousarray(right_bgr), config)
+
+
+def check_left_right(left_bgr: np.ndarray, right_bgr: np.ndarray, disparity: Disparity, config: MatcherConfig,
+                     tol_px: float = 1.0) -> Disparity:
+    """``disparity`` with the left-right check of a second, right-reference pass, for a one-pass matcher.
+
+    The right view's disparity comes from the same matcher on both views mirrored left-to-right (as a
+    two-pass SGM makes it, :func:`~mirrorstereo.match.sgm`); a left pixel stays valid where its match
+    points back to it within ``tol_px`` (:func:`~mirrorstereo.match.left_right_check`). The values are
+    left as they are: only ``valid`` shrinks. It costs one more run of the matcher.
+
+    Args:
+        left_bgr, right_bgr: (H, W, 3) uint8 BGR rectified views, as given to :func:`match`.
+        disparity: ``match(left_bgr, right_bgr, config)``.
+        config: the matcher settings ``disparity`` came from.
+        tol_px: largest disagreement between the two passes, px.
+
+    Returns:
+        :class:`Disparity`, the same values and cost, ``valid`` the pixels that also pass the check.
+    """
+    check_shape(disparity.disparity_px, left_bgr.shape[:2], "disparity")
+    mirrored = match(np.ascontiguousarray(right_bgr[:, ::-1]), np.ascontiguousarray(left_bgr[:, ::-1]), config)
+    right_px = np.where(mirrored.valid, mirrored.disparity_px, np.nan)[:, ::-1]
+    left_px = np.where(disparity.valid, disparity.disparity_px, np.nan)
+    valid = disparity.valid & left_right_check(left_px, right_px, tol_px)
+    return Disparity(disparity.disparity_px, valid, disparity.cost)

@@ -156,3 +156,29 @@ def test_input_errors(scene):
         match(scene.left_bgr.astype(np.float32), scene.right_bgr.astype(np.float32), config)
     with pytest.raises(InputError, match="width"):
         match(scene.left_bgr[:, :16], scene.right_bgr[:, :16], config)
+
+
+def test_check_left_right_gives_a_one_pass_matcher_the_second_pass(scene):
+    from mirrorstereo.match import check_left_right
+
+    one_pass = match(scene.left_bgr, scene.right_bgr, _one_pass())
+    checked = check_left_right(scene.left_bgr, scene.right_bgr, one_pass, _one_pass(), tol_px=1.0)
+    # the values stay, the check only takes pixels away
+    np.testing.assert_array_equal(checked.disparity_px, one_pass.disparity_px)
+    assert not (checked.valid & ~one_pass.valid).any()
+    # SGBM's own one-pass check lets part of the occluded band through; the second pass takes it out,
+    # as the two-pass matcher's does (test_left_right_check_invalidates_the_occluded_band)
+    assert np.mean(~checked.valid[scene.band]) >= 0.85
+    assert np.mean(~checked.valid[scene.band]) > np.mean(~one_pass.valid[scene.band])
+    two_pass = match(scene.left_bgr, scene.right_bgr, _config("sgm", sgm=_one_pass().sgm))
+    assert np.mean(checked.valid == two_pass.valid) >= 0.99
+    visible = ~scene.occluded
+    assert np.mean(checked.valid[visible]) >= 0.95
+
+
+def test_check_left_right_refuses_a_disparity_of_another_size(scene):
+    from mirrorstereo.match import check_left_right
+
+    small = Disparity(np.zeros((4, 4), np.float32), np.zeros((4, 4), bool))
+    with pytest.raises(ShapeError):
+        check_left_right(scene.left_bgr, scene.right_bgr, small, _one_pass())

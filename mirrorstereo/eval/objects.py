@@ -234,7 +234,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     def by_label(points, labels, background):
         return {m.label: m for m in measure_objects(points, labels, focal, background, measure)}
 
-    depth = first.depth_mm  # the objects' own depth: no refinement here
+    depth = first.object_depth_mm  # the objects' own depth (no refinement here; checked both ways)
     points = points_from_depth(depth, calib)
     true_on_measured = points_from_depth(np.where(np.isfinite(depth), truth.depth_mm, np.nan).astype(np.float32),
                                          calib)
@@ -258,8 +258,8 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         errors, depth_error = {}, {}
         for model, result in results.items():
             m = {o.label: o for o in result.objects}.get(pid)
-            mask = own & np.isfinite(result.depth_mm)
-            depth_error[model] = float(np.median(np.abs(result.depth_mm[mask] / truth.depth_mm[mask] - 1)))
+            mask = own & np.isfinite(result.object_depth_mm)
+            depth_error[model] = float(np.median(np.abs(result.object_depth_mm[mask] / truth.depth_mm[mask] - 1)))
             errors[model] = dict(missed) if m is None else _relative(m, t)
         budget = {name: _relative(found[tid], t) if truth_labelled else
                   (_relative(found[pid], t) if pid in found else dict(missed))
@@ -267,7 +267,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         out.append(ObjectErrors(seed, scene.objects[tid].kind, t.distance_mm, depth_error, errors, budget,
                                 float(iou), by_slope[tid]))
         if pictures is not None and not all(abs(errors[depth_models[0]][q]) <= within for q in ("area", "volume")):
-            holes = ~first.disparity.valid & (first.labels >= 0)
+            holes = ~np.isfinite(first.object_depth_mm) & (first.labels >= 0)
             Path(pictures).mkdir(parents=True, exist_ok=True)
             write_image(Path(pictures) / f"seed{seed}-{out[-1].kind}.png",
                         object_picture(first.left_bgr, (first.labels == pid) & (pid > 0), ids == tid, holes))

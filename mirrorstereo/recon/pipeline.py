@@ -1,5 +1,5 @@
-"""One raw frame to a reconstruction: rectify -> match [-> hole fill -> refine] -> segment -> depth -> point
-cloud -> measurements.
+"""One raw frame to a reconstruction: rectify -> match [-> left-right check for the objects] [-> hole fill ->
+refine] -> segment -> depth -> point cloud -> measurements.
 
 The refinement is optional and injected: any callable ``(left, right, measured, filled) -> (h, w) float32 px``,
 e.g. :class:`mirrorstereo.runtime.bundle.Refiner` (onnxruntime, no torch).
@@ -32,12 +32,12 @@ import time
 import types
 import warnings
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
-from mirrorstereo.match import Disparity, MatcherConfig, fill_holes, match
+from mirrorstereo.match import Disparity, MatcherConfig, check_left_right, fill_holes, match
 from mirrorstereo.match.texture import textured, view_data, window_inside
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
 from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects
@@ -49,6 +49,14 @@ from mirrorstereo.segment import WatershedConfig, segment_objects, segmentation_
 Rectifier = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 # (left_bgr, right_bgr, measured, filled) -> (h, w) float32 refined disparity, px (matched convention)
 Refine = Callable[[np.ndarray, np.ndarray, Disparity, Disparity], np.ndarray]
+# The objects' left-right check with a one-pass matcher (reconstruct_frame's object_check_px): the bundles'
+# edge SGM lets through what SGBM's own check misses, wall it fattens an object into beside its left edge
+# and part of the band the object hides from the right view, which the labels took and measured at the
+# object's depth. `objects-check --depth-model traced --bundle mirrorstereo/models/default`, without ->
+# with: volumes within 5 % on seeds 0-9 29 -> 30 of 30 (seed 5's box +5.1 %), 100-129 89 -> 88 of 90,
+# 200-299 287 -> 297 of 300; distance worst 1.3 / 1.9 / 2.1 % -> 0.6 / 1.2 / 0.9 %; areas 18 -> 19,
+# 46 -> 50, 161 -> 153. The same tolerance as a two-pass MatcherConfig's default.
+OBJECT_CHECK_PX = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,10 +75,14 @@ class Reconstruction:
         objects: one measurement per object, in label order, from the matcher's measured pixels (also when
             refined: the network's values in an object's holes are no measurement of it).
         depth_model: ``pinhole``, ``mirror`` or ``traced``.
-        timings_s: seconds per stage (rectify, match, [fill, refine,] segment, depth, measure), read-only.
+        timings_s: seconds per stage (rectify, match, [check, fill, refine,] segment, depth, measure), read-only.
         warnings: messages about the result (also issued through :func:`warnings.warn`).
         refined: whether the learned refinement was applied.
         measured: the matcher's own disparity (before hole filling and refinement).
+        object_depth_mm: (h, w) float32 depth the objects were segmented and measured on, mm, NaN where
+            none: the matcher's measured pixels (with a one-pass matcher those that pass the objects'
+            left-right check, ``object_check_px``); ``depth_mm`` itself when neither refined nor checked;
+            None without ``objects``.
     """
 
     left_bgr: np.ndarray
@@ -86,6 +98,7 @@ class Reconstruction:
     warnings: tuple[str, ...] = ()
     refined: bool = False
     measured: Disparity | None = None
+    object_depth_mm: np.ndarray | None = None
 
 
 @functools.lru_cache(maxsize=2)
@@ -112,7 +125,8 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
                       depth_model: DepthModel = "pinhole", segmentation: WatershedConfig | None = None,
                       measure: MeasureConfig = MeasureConfig(),
                       background_frame_bgr: np.ndarray | None = None, refine: Refine | None = None,
-                      fill: str = "scanline", objects: bool = True) -> Reconstruction:
+                      fill: str = "scanline", objects: bool = True,
+                      object_check_px: float | None = OBJECT_CHECK_PX) -> Reconstruction:
     """Reconstruct one raw frame of the rig.
 
     Args:
@@ -133,6 +147,12 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
             with); unused without ``refine``.
         objects: False: stop at the dense disparity and the point cloud (no segmentation, no
             measurements; ``labels`` is 0 wherever the view has data): the edge runtime's fast path.
+        object_check_px: with a one-pass matcher (:attr:`~mirrorstereo.match.MatcherConfig.one_pass`, the
+            bundles' edge SGM), the objects are segmented and measured on the pixels that also pass a
+            right-reference left-right check within this many px
+            (:func:`~mirrorstereo.match.check_left_right`, one more run of the matcher; the stage
+            ``check``); the refinement and the dense depth keep the matcher's own output. None: the
+            matcher's pixels as they are. Unused without ``objects`` or with a two-pass matcher.
 
     Returns:
         :class:`Reconstruction`. A frame without any valid disparity (all black, textureless) gives an
@@ -172,12 +192,19 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
     lap("match")
     # a flat window (saturated or textureless) matches every disparity equally well; SGM's paths still give
     # it one, so it is no measurement
-    disparity = Disparity(measured.disparity_px, measured.valid & textured(left, matcher.window_size_px))
+    flat = ~textured(left, matcher.window_size_px)
+    disparity = Disparity(measured.disparity_px, measured.valid & ~flat)
     # the watershed's markers come from measured disparities: it was built and measured (IoU 0.95) on the
     # matcher's holes-and-all output, and a dense refined map blurs its "unknown" band (on the default scene
     # it split 3 objects into 7); the refined disparity gives the depth and the cloud, the measurements stay
     # on the measured pixels (below)
     classical = disparity
+    object_matcher = matcher
+    if objects and matcher.one_pass and object_check_px is not None:
+        checked = check_left_right(left, right, measured, matcher, object_check_px)
+        classical = Disparity(checked.disparity_px, checked.valid & ~flat)
+        object_matcher = replace(matcher, lr_tolerance_px=object_check_px)
+        lap("check")
     if refine is not None:
         filled = fill_holes(measured, left, fill)
         lap("fill")
@@ -192,7 +219,7 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
 
     if objects:
         if segmentation is None:
-            segmentation = segmentation_for(matcher)
+            segmentation = segmentation_for(object_matcher)
         seg = segment_objects(left, classical, segmentation, data_mask=data, background_bgr=background_left)
         labels, background = seg.labels, seg.background
         lap("segment")
@@ -216,12 +243,15 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         # hole values often take the wall behind it, which pulls the centroid back (rendered scenes, seeds
         # 0-9, the default bundle: distance error median 1.9 %, worst 7.4 %, against 0.5 % and 2.6 % from
         # the measured pixels); the refined map gives the dense depth and the cloud
-        measured_points = points
-        if refine is not None:
-            measured_points = points_from_depth(
-                depth_from_disparity(classical.disparity_px, classical.valid & data, calib, depth_model, rig), calib)
-        measurements = measure_objects(measured_points, labels, (P[0, 0], P[1, 1]), background_depth, measure)
+        object_depth = depth
+        if classical is not disparity:  # refined, or checked both ways
+            object_depth = depth_from_disparity(classical.disparity_px, classical.valid & data, calib, depth_model,
+                                                rig)
+        object_points = points if object_depth is depth else points_from_depth(object_depth, calib)
+        measurements = measure_objects(object_points, labels, (P[0, 0], P[1, 1]), background_depth, measure)
         lap("measure")
+    else:
+        object_depth = None
 
     if not np.any(valid):
         messages.append("no valid disparity: an all-black or textureless frame, or a disparity range that "
@@ -232,4 +262,4 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         warnings.warn(message, RuntimeWarning, stacklevel=2)
     return Reconstruction(left, right, disparity, labels, depth, background_depth, cloud, measurements,
                           depth_model, types.MappingProxyType(timings), tuple(messages), refine is not None,
-                          measured)
+                          measured, object_depth)

@@ -126,3 +126,38 @@ def test_refined_objects_are_measured_on_the_measured_pixels():
     # the refined map itself did take the wall's value inside the objects
     holes = (refined.labels > 0) & ~classical.disparity.valid & refined.disparity.valid
     assert holes.any() and np.nanmedian(refined.depth_mm[holes]) > np.nanmedian(classical.depth_mm[refined.labels > 0])
+
+
+def test_a_one_pass_matchers_objects_get_the_left_right_check():
+    # the bundles' edge SGM has no second pass; its objects are segmented and measured on the pixels a
+    # right-reference pass confirms (object_check_px), while the dense depth keeps the one pass's output
+    from dataclasses import replace
+
+    from mirrorstereo.match import SgmConfig
+    from mirrorstereo.segment import match_objects
+    from mirrorstereo.sim.random_scene import random_object_scene
+    from mirrorstereo.sim.render import RenderOptions, render
+    from mirrorstereo.sim.truth import traced_rectified_truth
+
+    rig, calib, pose, _, rectifier = calibrated_chain("default")
+    scene = random_object_scene(4, rig, kinds=("sphere", "box"))
+    frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
+    one_pass = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0),
+                             lr_tolerance_px=float("inf"), sgm=SgmConfig(mode="sgbm_3way", disp12_max_diff=1))
+    checked = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig)
+    plain = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig, object_check_px=None)
+    two_pass = reconstruct_frame(frame.image, calib, replace(one_pass, lr_tolerance_px=1.0), rectifier, rig)
+    assert set(checked.timings_s) == STAGES | {"check"} and set(plain.timings_s) == STAGES
+    np.testing.assert_array_equal(checked.depth_mm, plain.depth_mm)
+    assert plain.object_depth_mm is plain.depth_mm
+    kept, before = np.isfinite(checked.object_depth_mm), np.isfinite(plain.depth_mm)
+    assert not (kept & ~before).any() and kept.sum() < before.sum()
+    # the same pixels and objects as the two-pass matcher's
+    assert np.mean(kept == np.isfinite(two_pass.depth_mm)) >= 0.99
+    assert match_objects(checked.labels, two_pass.labels).mean_iou >= 0.98
+    # what the check takes away is mostly matched to the wrong surface: more than 10 % off the true depth
+    # (the pinhole model alone is a few % off at the views' periphery; observed 56 % against 2.1 %)
+    truth = traced_rectified_truth(rig, scene, calib, pose, checked.depth_mm.shape).depth_mm
+    error = np.abs(checked.depth_mm / truth - 1)
+    dropped = before & ~kept & np.isfinite(truth)
+    assert np.mean(error[dropped] > 0.1) > 10 * np.mean(error[kept & np.isfinite(truth)] > 0.1)

@@ -296,8 +296,8 @@ def test_the_main_jobs_range_reaches_the_nearest_acceptance_objects():
     # The shipped bundle's matcher (what `reconstruct` and `demo` search; `objects-check --bundle`): seed
     # 111's sphere comes to 388 mm (83.9 px matched disparity), nearer than the working range's near end
     # plus k (450 mm, 79 px), where the bundles once stopped: its front was cut off and its distance 9 %
-    # too far. recon.NEAR_MM (330 mm, 0..111 px) reaches it: +2.1 % (the edge SGM's one-pass check; the
-    # two-pass SGM of the object figures: within 1 %).
+    # too far. recon.NEAR_MM (330 mm, 0..111 px) reaches it: +0.4 % (+2.1 % before the objects' pixels got
+    # the second, right-reference pass; the two-pass SGM of the object figures: within 1 %).
     from mirrorstereo.eval.objects import scene_object_errors
     from mirrorstereo.recon import NEAR_MM, max_disparity_px
     from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
@@ -310,6 +310,24 @@ def test_the_main_jobs_range_reaches_the_nearest_acceptance_objects():
     (sphere,) = [r for r in rows if r.kind == "sphere"]
     assert sphere.distance_mm < 420  # the scene still has its near object
     assert abs(sphere.errors["traced"]["distance"]) <= 0.05, sphere.errors["traced"]  # the issue's bound
+
+
+def test_the_main_jobs_objects_are_measured_on_pixels_both_passes_confirm():
+    # The bundle's one-pass edge SGM fattens seed 5's box into the wall beside its left edge; SGBM's own
+    # check keeps those pixels, the label took them at the box's depth and the volume came out +5.1 %. The
+    # objects' second pass (reconstruct_frame's object_check_px) drops them: +0.8 %, the sphere and the
+    # cylinder 0.0 and +1.9 % (objects-check --bundle, seeds 0-9: volumes 29 -> 30 of 30 within 5 %).
+    from mirrorstereo.eval.objects import scene_object_errors
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+
+    rig, calib, pose, maps, rectifier = _setup()
+    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
+    assert matcher.one_pass
+    rows = {r.kind: r.errors["traced"] for r in scene_object_errors(5, rig, calib, pose, rectifier, matcher,
+                                                                     depth_models=("traced",))}
+    assert abs(rows["box"]["volume"]) <= 0.03, rows["box"]
+    assert max(abs(r["volume"]) for r in rows.values()) <= 0.05, rows  # the issue's bound
+    assert max(abs(r["distance"]) for r in rows.values()) <= 0.01, rows
 
 
 def test_an_object_the_watershed_does_not_find_is_counted_not_a_crash(tmp_path):

@@ -72,8 +72,9 @@ class Reconstruction:
         background_depth_mm: (h, w) float32 depth of the fitted background surface, mm, or None where none
             could be fitted.
         cloud: every point with a depth, coloured from the left view, with its label.
-        objects: one measurement per object, in label order, from the matcher's measured pixels (also when
-            refined: the network's values in an object's holes are no measurement of it).
+        objects: one measurement per object, in label order, from the matcher's measured pixels
+            (``object_depth_mm``; also when refined: the network's values in an object's holes are no
+            measurement of it).
         depth_model: ``pinhole``, ``mirror`` or ``traced``.
         timings_s: seconds per stage (rectify, match, [check, fill, refine,] segment, depth, measure), read-only.
         warnings: messages about the result (also issued through :func:`warnings.warn`).

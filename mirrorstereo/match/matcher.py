@@ -75,6 +75,21 @@ def check_left_right(left_bgr: np.ndarray, right_bgr: np.ndarray, disparity: Dis
 
     Returns:
         :class:`Disparity`, the same values and cost, ``valid`` the pixels that also pass the check.
+
+    Example:
+        >>> import numpy as np
+        >>> from mirrorstereo.match.config import SgmConfig
+        >>> rng = np.random.default_rng(3)
+        >>> right = rng.integers(0, 256, (32, 64, 3), dtype=np.uint8)
+        >>> left = np.roll(right, 6, axis=1)  # 6 px everywhere; the first 6 columns have no match
+        >>> edge = MatcherConfig("sgm", 16, lr_tolerance_px=float("inf"),
+        ...                      sgm=SgmConfig(mode="sgbm_3way", disp12_max_diff=1))  # one pass
+        >>> one_pass = match(left, right, edge)
+        >>> checked = check_left_right(left, right, one_pass, edge)
+        >>> bool(np.all(checked.valid <= one_pass.valid)), np.array_equal(checked.disparity_px, one_pass.disparity_px)
+        (True, True)
+        >>> round(float(np.median(checked.disparity_px[checked.valid])), 1)
+        6.0
     """
     check_shape(disparity.disparity_px, left_bgr.shape[:2], "disparity")
     mirrored = match(np.ascontiguousarray(right_bgr[:, ::-1]), np.ascontiguousarray(left_bgr[:, ::-1]), config)

@@ -16,6 +16,7 @@ from mirrorstereo.recon.cloud import (
 from mirrorstereo.recon.measure import (MeasureConfig, ObjectMeasurement, ObjectReconstruction, measure_objects,
                                         reconstruct_objects, triangle_areas)
 from mirrorstereo.recon.pipeline import Reconstruction, reconstruct_frame
+from mirrorstereo.recon.surface import SurfaceConfig, object_surface
 
 __all__ = [
     "DEPTH_MODELS",
@@ -26,10 +27,12 @@ __all__ = [
     "ObjectReconstruction",
     "PointCloud",
     "Reconstruction",
+    "SurfaceConfig",
     "depth_from_disparity",
     "max_disparity_px",
     "measure_objects",
     "mirror_focal_mm",
+    "object_surface",
     "point_cloud",
     "points_from_depth",
     "reconstruct_frame",

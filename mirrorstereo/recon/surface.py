@@ -1,0 +1,212 @@
+"""The surface an object's area is triangulated on: its measured depth smoothed, and its rim completed.
+
+A triangulated depth map counts what its noise adds as surface: the depth of a face differs from pixel to
+pixel by about as much as a pixel is wide (1.3 mm error, 1.2 mm pixels at 650 mm on the default rig), and
+every such step is area (a box facing the camera measured +10 % on average, up to +37 %). The rim is the
+other way round: the outermost pixels of a curved object are its steepest surface (on a sphere the outer
+three pixels hold about a quarter of the area), and there a window matcher returns a flattened plateau
+mixed with the wall. The two errors cancel on average and scatter per object; each is fixed here.
+
+* **Inside** (more than ``rim_px`` from the label's outline): a local quadric fit, z = a + b du + c dv +
+  d du^2 + e du dv + f dv^2 around each pixel, weighted by a Gaussian of ``sigma_px`` over the object's
+  measured pixels (moving least squares); the fit's value replaces the measured one. A quadric follows a
+  plane and a curved face alike, so the smoothing removes the noise without flattening the shape.
+* **The rim** (within ``rim_px``): each pixel takes the depth of a profile along the outline's normal,
+  continued from where the fit is sound (``rim_px + 1`` inside). At an occluding contour a smooth surface
+  turns parallel to the line of sight; so where the fit's curvature there agrees (within
+  ``curvature_ratio``) with that of the circle that continues its slope and turns parallel to the line
+  of sight at the outline, the profile is that circle; elsewhere (a box's edge: a face that ends, with no
+  curvature) it is the fit's tangent line. Holes in the rim are filled the same way.
+
+The profile works in pixel columns times the fit's lateral pixel size (Z / f at its depth), in which a line
+of sight is a vertical line: the circle meets the outline with a vertical tangent, exactly as a surface meets
+its occluding contour in the depth map.
+
+On the rendered rig frames (``mirrorstereo objects-check --depth-model traced --bundle
+mirrorstereo/models/default``), objects whose area lies within 5 % of the truth, triangulated on the
+measured points -> on this surface of the pixel-locking corrected depth
+(:func:`~mirrorstereo.match.correct_pixel_locking`; the correction alone: 47, 19 and 156): development
+seeds 100-129 50 -> 57 of 90 (the settings were chosen there), 130-199 102 -> 123 of 210, test seeds 0-9
+19 -> 24 of 30, held-out seeds 200-299 153 -> 186 of 300; the worst error on the test seeds 37 -> 11 %.
+With the rim's circle turned off (the tangent line everywhere) 46 of the 90, with the inside left
+unsmoothed 33 (both at ``sigma_px`` 3, which gave 55).
+
+Example:
+    >>> import numpy as np
+    >>> v, u = np.mgrid[0:60, 0:60].astype(np.float64)
+    >>> r2 = (u - 30) ** 2 + (v - 30) ** 2
+    >>> f, R = 500.0, 20.0                                       # px; a 20 px (40 mm) ball at 1000 mm
+    >>> inside = r2 < R ** 2
+    >>> true = np.where(inside, 1000 - 2 * np.sqrt(np.maximum(R ** 2 - r2, 0)), np.nan)
+    >>> flat = true.copy(); edge = inside & (r2 > (R - 3) ** 2)
+    >>> flat[edge] = np.nanmax(true[inside & ~edge])             # a flattened rim, as a matcher gives
+    >>> labels = inside.astype(np.int32)
+    >>> done = object_surface(flat.astype(np.float32), labels, (f, f))
+    >>> bool(np.nanmean(np.abs(done - true)[edge]) < 0.3 * np.nanmean(np.abs(flat - true)[edge]))
+    True
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from mirrorstereo.check import check_shape
+
+# the quadric's monomials du^a dv^b, (a, b): value, slopes, curvatures
+_BASIS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
+MIN_FIT_PIXELS = 30  # an object with fewer measured pixels inside its rim keeps its depth as measured
+
+
+@dataclass(frozen=True)
+class SurfaceConfig:
+    """Settings of :func:`object_surface`.
+
+    Attributes:
+        rim_px: the rim's width: pixels up to this far from the label's outline take the completed profile,
+            px (> 0). On development seeds 100-129: 3 px 52, 4 px 55, 5 px 53 objects of 90 within 5 %.
+        sigma_px: the Gaussian weight of the local quadric fit, px (> 0): 2 px 55, 2.5 px 57, 3 px 55, 3.5 px 55.
+        curvature_ratio: the fit's curvature may differ by this factor from the circle's for the rim to be
+            taken as an occluding contour (> 1): 1.5 gave 53, 2 gave 55, 3 gave 55 (at ``sigma_px`` 3).
+    """
+
+    rim_px: float = 4.0
+    sigma_px: float = 2.5
+    curvature_ratio: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not self.rim_px > 0:
+            raise ValueError(f"rim_px: expected a value > 0, got {self.rim_px}")
+        if not self.sigma_px > 0:
+            raise ValueError(f"sigma_px: expected a value > 0, got {self.sigma_px}")
+        if not self.curvature_ratio > 1:
+            raise ValueError(f"curvature_ratio: expected a value > 1, got {self.curvature_ratio}")
+
+
+def fit_local_quadric(depth_mm: np.ndarray, mask: np.ndarray, sigma_px: float) -> dict[tuple[int, int], np.ndarray]:
+    """Moving least squares: at every pixel, the quadric in (du, dv) fitted to the ``mask`` pixels around
+    it, each weighted by a Gaussian of its distance.
+
+    Args:
+        depth_mm: (H, W) float depth, mm (read where ``mask``).
+        mask: (H, W) bool, the pixels to fit.
+        sigma_px: the Gaussian's sigma, px; the window reaches 3 sigma.
+
+    Returns:
+        {(a, b): (H, W) float64 coefficient of du^a dv^b}: (0, 0) the fitted depth, (1, 0) and (0, 1) its
+        slopes, mm / px, (2, 0), (1, 1), (0, 2) half its second derivatives ... mm / px^2; NaN where the
+        window holds too little to fit.
+    """
+    reach = int(math.ceil(3 * sigma_px))
+    dv, du = np.mgrid[-reach:reach + 1, -reach:reach + 1].astype(np.float64)
+    weight = np.exp(-(du ** 2 + dv ** 2) / (2 * sigma_px ** 2))
+    known = np.asarray(mask, bool)
+    ones, values = known.astype(np.float64), np.where(known, depth_mm, 0.0).astype(np.float64)
+
+    def moment(image: np.ndarray, a: int, b: int) -> np.ndarray:
+        # filter2D correlates: out(p) = sum over offsets q of kernel(q) image(p + q), q = (du, dv)
+        return cv2.filter2D(image, cv2.CV_64F, weight * du ** a * dv ** b, borderType=cv2.BORDER_CONSTANT)
+
+    n = len(_BASIS)
+    scale = np.array([sigma_px ** (a + b) for a, b in _BASIS])  # conditions the normal equations
+    normal = np.empty(known.shape + (n, n))
+    rhs = np.empty(known.shape + (n,))
+    moments: dict[tuple[int, int], np.ndarray] = {}
+    for i, (a1, b1) in enumerate(_BASIS):
+        rhs[..., i] = moment(values, a1, b1) / scale[i]
+        for j, (a2, b2) in enumerate(_BASIS):
+            key = (a1 + a2, b1 + b2)
+            if key not in moments:
+                moments[key] = moment(ones, *key)
+            normal[..., i, j] = moments[key] / (scale[i] * scale[j])
+    total = normal[..., 0, 0].copy()
+    ok = total > 1e-2  # about one pixel's weight at 3 sigma: nothing to fit
+    normal[ok] += 1e-6 * total[ok, None, None] * np.eye(n)  # a ridge against windows on one line
+    coefficients = np.full(known.shape + (n,), np.nan)
+    coefficients[ok] = np.linalg.solve(normal[ok], rhs[ok][..., None])[..., 0] / scale
+    return {basis: coefficients[..., i] for i, basis in enumerate(_BASIS)}
+
+
+def _complete_object(depth: np.ndarray, inside: np.ndarray, focal_px: float, config: SurfaceConfig) -> np.ndarray:
+    """(h, w) float64 surface of one object on its padded box (NaN where none), see the module docstring."""
+    k = config.rim_px
+    out = np.where(inside, depth, np.nan).astype(np.float64)
+    outline_px = cv2.distanceTransform(np.pad(inside, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    outline_px = outline_px.astype(np.float64)
+    sound = inside & np.isfinite(depth) & (outline_px > k)
+    if sound.sum() < MIN_FIT_PIXELS:
+        return out
+    fit = fit_local_quadric(depth, sound, config.sigma_px)
+    out[sound] = fit[(0, 0)][sound]
+
+    # the inward normal of the outline: the gradient of the (slightly smoothed) distance to it
+    smoothed = cv2.GaussianBlur(outline_px.astype(np.float32), (0, 0), 1.0)
+    gu = cv2.Sobel(smoothed, cv2.CV_32F, 1, 0, ksize=3) / 8
+    gv = cv2.Sobel(smoothed, cv2.CV_32F, 0, 1, ksize=3) / 8
+    norm = np.hypot(gu, gv) + 1e-9
+    rows, cols = np.nonzero(inside & (outline_px <= k))
+    nu, nv = (gu / norm)[rows, cols].astype(np.float64), (gv / norm)[rows, cols].astype(np.float64)
+    # each rim pixel's profile starts where the fit is sound, rim_px + 1 in along its normal
+    step = k + 1.0 - outline_px[rows, cols]
+    qu, qv = (cols + step * nu).astype(np.float32)[None], (rows + step * nv).astype(np.float32)[None]
+
+    def at(image: np.ndarray) -> np.ndarray:
+        return cv2.remap(image.astype(np.float32), qu, qv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                         borderValue=np.nan)[0].astype(np.float64)
+
+    z0 = at(fit[(0, 0)])
+    pixel_mm = z0 / focal_px  # lateral size of a pixel at the profile's start
+    # outward slope (depth grows toward the outline) and second derivative along the normal, metric
+    slope = -(at(fit[(1, 0)]) * nu + at(fit[(0, 1)]) * nv) / pixel_mm
+    second = 2 * (at(fit[(2, 0)]) * nu ** 2 + at(fit[(1, 1)]) * nu * nv + at(fit[(0, 2)]) * nv ** 2) / pixel_mm ** 2
+    start_px = at(outline_px)
+    lateral_mm = (start_px - outline_px[rows, cols]) * pixel_mm  # from the start out to the pixel
+    to_outline_mm = (start_px - 0.5) * pixel_mm  # the outline lies half a pixel past the last pixel's centre
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sin_start = np.sin(np.arctan(np.maximum(slope, 0.0)))
+        # the circle through the start, with its slope, that turns parallel to the line of sight at the outline
+        radius_mm = to_outline_mm / np.maximum(1 - sin_start, 1e-6)
+        curvature = second / (1 + slope ** 2) ** 1.5
+        agree = curvature * radius_mm
+        contour = (slope > 0) & (agree > 1 / config.curvature_ratio) & (agree < config.curvature_ratio)
+        sin_at = np.clip(sin_start + lateral_mm / radius_mm, -1.0, 1.0)
+        circle = z0 + radius_mm * (np.sqrt(1 - sin_start ** 2) - np.sqrt(1 - sin_at ** 2))
+        tangent = z0 + slope * lateral_mm
+    profile = np.where(contour, circle, tangent)
+    done = np.isfinite(profile)
+    out[rows[done], cols[done]] = profile[done]
+    return out
+
+
+def object_surface(depth_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[float, float],
+                   config: SurfaceConfig = SurfaceConfig()) -> np.ndarray:
+    """Every object's smoothed, rim-completed surface (see the module docstring).
+
+    Args:
+        depth_mm: (H, W) float depth of the rectified left view, mm, NaN where no measurement.
+        labels: (H, W) int: objects 1..N, 0 background, negative no data.
+        focal_px: (fx, fy) of the view, px (their geometric mean sizes a pixel: rectified views have fx = fy).
+        config: see :class:`SurfaceConfig`.
+
+    Returns:
+        (H, W) float32 depth, mm: on each object its surface (NaN where neither measured nor completed:
+        holes inside, whose blocks :func:`~mirrorstereo.recon.block_areas` makes up); elsewhere ``depth_mm``
+        as it is. Objects with fewer than ``MIN_FIT_PIXELS`` measured pixels inside their rim keep theirs.
+    """
+    check_shape(depth_mm, ("H", "W"), "depth_mm")
+    check_shape(labels, depth_mm.shape, "labels")
+    focal = math.sqrt(float(focal_px[0]) * float(focal_px[1]))
+    out = np.array(depth_mm, np.float32, copy=True)
+    height, width = labels.shape
+    pad = int(math.ceil(3 * config.sigma_px + config.rim_px)) + 3
+    for label in np.unique(labels[labels > 0]):  # a loop over objects, each on its own box
+        rows, cols = np.nonzero(labels == label)
+        box = (slice(max(rows.min() - pad, 0), min(rows.max() + pad + 1, height)),
+               slice(max(cols.min() - pad, 0), min(cols.max() + pad + 1, width)))
+        inside = labels[box] == label
+        surface = _complete_object(np.asarray(depth_mm[box], np.float64), inside, focal, config)
+        out[box][inside] = surface[inside].astype(np.float32)
+    return out

@@ -14,8 +14,11 @@ truth at a time, so a row says how much of an object's error that input carries:
 * ``true_labels``: the simulator's object ids instead of the watershed's labels;
 * ``true_wall``: the true wall behind the objects instead of the fitted background surface (volume);
 * ``all_true``: all of them and no holes, the true depth carried to points as the estimate's is
-  (``points_from_depth``): every error is ~0 unless the traced rays and the calibrated model disagree (a
-  check of the harness).
+  (``points_from_depth``), its area on those points (not on :func:`~mirrorstereo.recon.object_surface`):
+  every error is ~0 unless the traced rays and the calibrated model disagree (a check of the harness).
+
+Every other row triangulates its area as the pipeline does (``MeasureConfig.surface``), on its own depth
+and labels.
 
 **The area by slope** splits the ``true_labels`` row's area error by the slope of the true surface under
 each 2x2 pixel block (the angle between its normal and its line of sight, :data:`SLOPE_BINS_DEG`, and the
@@ -23,7 +26,8 @@ blocks the truth counts as depth jumps, ``cut``): how much of the true area each
 the estimate's blocks there (measured or made up) add to the object's error. The bands' errors sum to
 the ``true_labels`` area error, so errors of opposite sign cancel: :func:`band_what_if` counts the
 objects that would be within 5 % with one band exact, and with that band the only error. On seeds 0-9
-and 100-129 (traced, two-pass SGM) the 70-90 degree band alone would put every sphere outside 5 %
+and 100-129 (traced, two-pass SGM, the area on the measured points before :mod:`mirrorstereo.recon.surface`)
+the 70-90 degree band alone would put every sphere outside 5 %
 (0 of 40, all objects 37 of 120), while made exact it leaves 27 of 120 inside, fewer than the 68 with
 every band in error: the faces' excess and the steep rims' deficit cancel.
 
@@ -46,6 +50,7 @@ from mirrorstereo.match import MatcherConfig, SgmConfig
 from mirrorstereo.recon import (MeasureConfig, max_disparity_px, measure_objects, points_from_depth, reconstruct_frame,
                                triangle_areas)
 from mirrorstereo.recon.measure import block_areas
+from mirrorstereo.recon.surface import object_surface
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.runtime.remap import RemapRectifier
@@ -231,23 +236,30 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     P = calib.left.P_rect
     focal = (P[0, 0], P[1, 1])
 
-    def by_label(points, labels, background):
-        return {m.label: m for m in measure_objects(points, labels, focal, background, measure)}
+    def surface(depth, labels):  # the points the pipeline triangulates the area on
+        return None if measure.surface is None else points_from_depth(object_surface(depth, labels, focal,
+                                                                                    measure.surface), calib)
+
+    def by_label(depth, labels, background, area=True):
+        points = points_from_depth(depth, calib)
+        return {m.label: m for m in measure_objects(points, labels, focal, background, measure,
+                                                    surface(depth, labels) if area else None)}
 
     depth = first.object_depth_mm  # the objects' own depth (no refinement here; checked both ways)
-    points = points_from_depth(depth, calib)
-    true_on_measured = points_from_depth(np.where(np.isfinite(depth), truth.depth_mm, np.nan).astype(np.float32),
-                                         calib)
+    true_on_measured = np.where(np.isfinite(depth), truth.depth_mm, np.nan).astype(np.float32)
     background = first.background_depth_mm
     variants = {  # (measurements, labelled by the truth's ids)
-        "measured": (by_label(points, first.labels, background), False),
+        "measured": (by_label(depth, first.labels, background), False),
         "true_depth": (by_label(true_on_measured, first.labels, background), False),
-        "true_labels": (by_label(points, true_labels, background), True),
-        "true_wall": (by_label(points, first.labels, wall), False),
-        # the true depth through the estimate's own path (points_from_depth): 0 unless rays disagree
-        "all_true": (by_label(points_from_depth(truth.depth_mm, calib), true_labels, wall), True),
+        "true_labels": (by_label(depth, true_labels, background), True),
+        "true_wall": (by_label(depth, first.labels, wall), False),
+        # the true depth through the estimate's own path (points_from_depth; the area on the points
+        # themselves, not on a surface): 0 unless rays disagree
+        "all_true": (by_label(truth.depth_mm, true_labels, wall, area=False), True),
     }
-    by_slope = _area_by_slope(truth.points_mm, points, true_labels, focal, measure,
+    true_labels_area = surface(depth, true_labels)
+    by_slope = _area_by_slope(truth.points_mm, points_from_depth(depth, calib) if true_labels_area is None
+                              else true_labels_area, true_labels, focal, measure,
                               {tid: t.area_mm2 for tid, t in true.items()})
     score = match_objects(first.labels, ids)
     out = []

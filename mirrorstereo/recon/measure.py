@@ -2,8 +2,10 @@
 
 * **distance**: |centroid| of the object's points, i.e. the distance of their mean from the rectified left
   camera's centre, mm.
-* **visible surface area**: the depth map triangulated, two triangles per 2x2 pixel block whose four
-  pixels all belong to the object and have a depth, unless the block spans a depth jump: a depth step
+* **visible surface area**: the depth map triangulated (in the pipeline, the object's smoothed and
+  rim-completed surface, :mod:`mirrorstereo.recon.surface`, not its raw measured depth), two triangles per
+  2x2 pixel block whose four pixels all belong to the object and have a depth, unless the block spans a
+  depth jump: a depth step
   along one of the block's edges larger than a surface inclined ``max_slope_deg`` to the image plane
   makes over one pixel (tan(max_slope_deg) Z / f) is, in a depth map, a jump between surfaces (or a
   surface too oblique to measure), and its block carries no area. The test uses depth steps, not the
@@ -51,7 +53,9 @@ import numpy as np
 
 from mirrorstereo.check import ValueRangeError, check_shape
 from mirrorstereo.match.disparity import Disparity
+from mirrorstereo.match.subpixel import correct_pixel_locking
 from mirrorstereo.recon.cloud import DepthModel, depth_from_disparity, finite_points, points_from_depth
+from mirrorstereo.recon.surface import SurfaceConfig, object_surface
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.segment import WatershedConfig, segment_objects, view_data_mask
@@ -70,12 +74,23 @@ class MeasureConfig:
             weighted by a Gaussian of this sigma around it, px (0: the object's mean block). On
             development seeds 100-109 the median area error was 4.1 % with 1.5 px (1 and 2 px alike),
             5.9 % with the object's mean block.
+        surface: the area is triangulated on each object's smoothed, rim-completed surface
+            (:func:`~mirrorstereo.recon.surface.object_surface`, these settings); None: on its measured
+            points. Distance, volume and box stay on the measured points.
+        pixel_locking: the objects' disparity gets :func:`~mirrorstereo.match.correct_pixel_locking` before
+            their depth (all their measurements).
+
+    ``surface`` and ``pixel_locking`` are read where the depth is made (:func:`reconstruct_objects`,
+    :func:`~mirrorstereo.recon.reconstruct_frame`); :func:`measure_objects` triangulates the points it is
+    given.
     """
 
     max_slope_deg: float = 80.0
     box_quantile: float = 0.005
     min_points: int = 10
     fill_sigma_px: float = 1.5
+    surface: SurfaceConfig | None = SurfaceConfig()
+    pixel_locking: bool = True
 
     def __post_init__(self) -> None:
         if not 0 < self.max_slope_deg < 90:
@@ -86,6 +101,10 @@ class MeasureConfig:
             raise ValueError(f"min_points: expected an integer >= 1, got {self.min_points!r}")
         if not self.fill_sigma_px >= 0:
             raise ValueError(f"fill_sigma_px: expected a value >= 0, got {self.fill_sigma_px}")
+        if self.surface is not None and not isinstance(self.surface, SurfaceConfig):
+            raise ValueError(f"surface: expected a SurfaceConfig or None, got {self.surface!r}")
+        if not isinstance(self.pixel_locking, bool):
+            raise ValueError(f"pixel_locking: expected true or false, got {self.pixel_locking!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -228,7 +247,8 @@ def block_areas(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[float
 
 def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[float, float],
                     background_depth_mm: np.ndarray | None = None,
-                    config: MeasureConfig = MeasureConfig()) -> tuple[ObjectMeasurement, ...]:
+                    config: MeasureConfig = MeasureConfig(),
+                    area_points_mm: np.ndarray | None = None) -> tuple[ObjectMeasurement, ...]:
     """Measure every object (label > 0) of a label image.
 
     Args:
@@ -238,12 +258,17 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
         background_depth_mm: (H, W) float depth of the supporting background surface behind each pixel
             (e.g. the fitted background surface through the same depth model), mm; None: volumes are NaN.
         config: see :class:`MeasureConfig`.
+        area_points_mm: (H, W, 3) float points the area is triangulated on (e.g. of
+            :func:`~mirrorstereo.recon.surface.object_surface`), NaN where none; None: ``points_mm``.
 
     Returns:
         One :class:`ObjectMeasurement` per label present, in ascending label order.
     """
     check_shape(points_mm, ("H", "W", 3), "points_mm")
     check_shape(labels, points_mm.shape[:2], "labels")
+    if area_points_mm is None:
+        area_points_mm = points_mm
+    check_shape(area_points_mm, points_mm.shape, "area_points_mm")
     fx, fy = (float(f) for f in focal_px)
     if not (fx > 0 and fy > 0):
         raise ValueRangeError(f"focal_px: expected two positive focal lengths, got {focal_px}")
@@ -263,10 +288,12 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
     count = np.bincount(counted, minlength=n)
     sums = np.stack([np.bincount(counted, points[:, i], minlength=n) for i in range(3)], axis=1)
 
-    area, block = block_areas(points_mm, labels, (fx, fy), config)
+    area, block = block_areas(area_points_mm, labels, (fx, fy), config)
     inside = np.isfinite(area)
     area_sum = np.bincount(block[inside], area[inside], minlength=n)
-    four = inside & has_point[:-1, :-1] & has_point[:-1, 1:] & has_point[1:, :-1] & has_point[1:, 1:]
+    has_area_point = has_point if area_points_mm is points_mm else finite_points(area_points_mm)
+    four = (inside & has_area_point[:-1, :-1] & has_area_point[:-1, 1:] & has_area_point[1:, :-1]
+            & has_area_point[1:, 1:])
     blocks_four = np.bincount(block[four], minlength=n)
 
     volume_sum = np.full(n, np.nan)
@@ -306,7 +333,8 @@ class ObjectReconstruction:
 
     Attributes:
         labels: (h, w) int32: -1 no data, 0 background, 1..N objects (the watershed's).
-        depth_mm: (h, w) float32 Z in the rectified left camera frame, mm; NaN where no valid disparity.
+        depth_mm: (h, w) float32 Z in the rectified left camera frame, mm (pixel-locking corrected with
+            ``measure.pixel_locking``); NaN where no valid disparity.
         background_depth_mm: (h, w) float32 depth of the fitted background surface, mm, or None where none
             could be fitted.
         points_mm: (h, w, 3) float points of ``depth_mm`` (:func:`points_from_depth`), NaN where none.
@@ -348,6 +376,8 @@ def reconstruct_objects(left_bgr: np.ndarray, disparity: Disparity, calib: RigCa
     """
     data = view_data_mask(left_bgr) if data_mask is None else np.asarray(data_mask, bool)
     seg = segment_objects(left_bgr, disparity, segmentation, data_mask=data, background_bgr=background_bgr)
+    if measure.pixel_locking:
+        disparity = correct_pixel_locking(disparity)
     depth = depth_from_disparity(disparity.disparity_px, disparity.valid & data, calib, depth_model, rig)
     background_depth = None
     if seg.background is not None:
@@ -355,5 +385,8 @@ def reconstruct_objects(left_bgr: np.ndarray, disparity: Disparity, calib: RigCa
         background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
     points = points_from_depth(depth, calib)
     P = calib.left.P_rect
-    objects = measure_objects(points, seg.labels, (P[0, 0], P[1, 1]), background_depth, measure)
+    focal = (P[0, 0], P[1, 1])
+    area_points = (None if measure.surface is None else
+                   points_from_depth(object_surface(depth, seg.labels, focal, measure.surface), calib))
+    objects = measure_objects(points, seg.labels, focal, background_depth, measure, area_points)
     return ObjectReconstruction(seg.labels, depth, background_depth, points, objects)

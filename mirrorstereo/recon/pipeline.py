@@ -37,10 +37,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
-from mirrorstereo.match import Disparity, MatcherConfig, check_left_right, fill_holes, match
+from mirrorstereo.match import Disparity, MatcherConfig, check_left_right, correct_pixel_locking, fill_holes, match
 from mirrorstereo.match.texture import textured, view_data, window_inside
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
 from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects
+from mirrorstereo.recon.surface import object_surface
 from mirrorstereo.recon.traced import check_fit
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
@@ -74,16 +75,17 @@ class Reconstruction:
         cloud: every point with a depth, coloured from the left view, with its label.
         objects: one measurement per object, in label order, from the matcher's measured pixels
             (``object_depth_mm``; also when refined: the network's values in an object's holes are no
-            measurement of it).
+            measurement of it); areas on their surface (``measure.surface``).
         depth_model: ``pinhole``, ``mirror`` or ``traced``.
         timings_s: seconds per stage (rectify, match, [check, fill, refine,] segment, depth, measure), read-only.
         warnings: messages about the result (also issued through :func:`warnings.warn`).
         refined: whether the learned refinement was applied.
         measured: the matcher's own disparity (before hole filling and refinement).
-        object_depth_mm: (h, w) float32 depth the objects were segmented and measured on, mm, NaN where
-            none: the matcher's measured pixels (with a one-pass matcher those that pass the objects'
-            left-right check, ``object_check_px``); ``depth_mm`` itself when neither refined nor checked;
-            None without ``objects``.
+        object_depth_mm: (h, w) float32 depth the objects were measured on, mm, NaN where none: the
+            matcher's measured pixels (with a one-pass matcher those that pass the objects' left-right
+            check, ``object_check_px``), pixel-locking corrected (``measure.pixel_locking``); ``depth_mm``
+            itself when neither refined, checked nor corrected; None without ``objects``. The watershed
+            segments on the same pixels before the correction.
     """
 
     left_bgr: np.ndarray
@@ -244,12 +246,17 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         # hole values often take the wall behind it, which pulls the centroid back (rendered scenes, seeds
         # 0-9, the default bundle: distance error median 1.9 %, worst 7.4 %, against 0.5 % and 2.6 % from
         # the measured pixels); the refined map gives the dense depth and the cloud
+        if measure.pixel_locking:  # after the watershed: its markers were tuned on the matcher's own values
+            classical = correct_pixel_locking(classical)
         object_depth = depth
-        if classical is not disparity:  # refined, or checked both ways
+        if classical is not disparity:  # refined, checked both ways, or pixel-locking corrected
             object_depth = depth_from_disparity(classical.disparity_px, classical.valid & data, calib, depth_model,
                                                 rig)
         object_points = points if object_depth is depth else points_from_depth(object_depth, calib)
-        measurements = measure_objects(object_points, labels, (P[0, 0], P[1, 1]), background_depth, measure)
+        focal = (P[0, 0], P[1, 1])
+        area_points = (None if measure.surface is None else
+                       points_from_depth(object_surface(object_depth, labels, focal, measure.surface), calib))
+        measurements = measure_objects(object_points, labels, focal, background_depth, measure, area_points)
         lap("measure")
     else:
         object_depth = None

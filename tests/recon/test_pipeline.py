@@ -7,7 +7,7 @@ import pytest
 
 from mirrorstereo.check import ConfigError, InputError, ShapeError
 from mirrorstereo.match import MatcherConfig
-from mirrorstereo.recon import Reconstruction, max_disparity_px, reconstruct_frame
+from mirrorstereo.recon import MeasureConfig, Reconstruction, max_disparity_px, reconstruct_frame
 from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
 from mirrorstereo.segment import NO_DATA
 from tests.conftest import calibrated, calibrated_chain
@@ -145,7 +145,8 @@ def test_a_one_pass_matchers_objects_get_the_left_right_check():
     one_pass = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0),
                              lr_tolerance_px=float("inf"), sgm=SgmConfig(mode="sgbm_3way", disp12_max_diff=1))
     checked = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig)
-    plain = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig, object_check_px=None)
+    plain = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig, object_check_px=None,
+                              measure=MeasureConfig(pixel_locking=False))
     two_pass = reconstruct_frame(frame.image, calib, replace(one_pass, lr_tolerance_px=1.0), rectifier, rig)
     assert set(checked.timings_s) == STAGES | {"check"} and set(plain.timings_s) == STAGES
     np.testing.assert_array_equal(checked.depth_mm, plain.depth_mm)
@@ -161,3 +162,25 @@ def test_a_one_pass_matchers_objects_get_the_left_right_check():
     error = np.abs(checked.depth_mm / truth - 1)
     dropped = before & ~kept & np.isfinite(truth)
     assert np.mean(error[dropped] > 0.1) > 10 * np.mean(error[kept & np.isfinite(truth)] > 0.1)
+
+
+def test_the_objects_depth_is_pixel_locking_corrected():
+    # the objects' disparity gets match.correct_pixel_locking before their depth (MeasureConfig.pixel_locking):
+    # the same pixels, each moved by less than half a pixel of disparity; the dense depth is left alone
+    from mirrorstereo.sim.random_scene import random_object_scene
+    from mirrorstereo.sim.render import RenderOptions, render
+
+    rig, calib, pose, _, rectifier = calibrated_chain("default")
+    frame = render(rig, random_object_scene(6, rig, kinds=("sphere", "box")), RenderOptions(supersample=2))
+    matcher = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0))
+    on = reconstruct_frame(frame.image, calib, matcher, rectifier, rig)
+    off = reconstruct_frame(frame.image, calib, matcher, rectifier, rig, measure=MeasureConfig(pixel_locking=False))
+    assert off.object_depth_mm is off.depth_mm
+    np.testing.assert_array_equal(on.depth_mm, off.depth_mm)
+    np.testing.assert_array_equal(np.isfinite(on.object_depth_mm), np.isfinite(off.object_depth_mm))
+    with np.errstate(invalid="ignore"):  # disparity = f B / Z (the pinhole model these depths come from)
+        moved_px = (calib.focal_px * calib.baseline_mm * (1 / on.object_depth_mm - 1 / off.object_depth_mm))
+    moved_px = np.abs(moved_px[np.isfinite(moved_px)])
+    assert moved_px.max() < 0.5 and moved_px.mean() > 0.01, (moved_px.max(), moved_px.mean())
+    with pytest.raises(ValueError, match="pixel_locking"):
+        MeasureConfig(pixel_locking="yes")

@@ -101,14 +101,16 @@ def fit_local_quadric(depth_mm: np.ndarray, mask: np.ndarray, sigma_px: float) -
         window holds too little to fit.
     """
     reach = int(math.ceil(3 * sigma_px))
-    dv, du = np.mgrid[-reach:reach + 1, -reach:reach + 1].astype(np.float64)
-    weight = np.exp(-(du ** 2 + dv ** 2) / (2 * sigma_px ** 2))
+    offset = np.arange(-reach, reach + 1, dtype=np.float64)
+    gauss = np.exp(-offset ** 2 / (2 * sigma_px ** 2))
     known = np.asarray(mask, bool)
     ones, values = known.astype(np.float64), np.where(known, depth_mm, 0.0).astype(np.float64)
 
     def moment(image: np.ndarray, a: int, b: int) -> np.ndarray:
-        # filter2D correlates: out(p) = sum over offsets q of kernel(q) image(p + q), q = (du, dv)
-        return cv2.filter2D(image, cv2.CV_64F, weight * du ** a * dv ** b, borderType=cv2.BORDER_CONSTANT)
+        # sum over offsets q = (du, dv) of g(du) du^a g(dv) dv^b image(p + q): the kernel is separable, and
+        # sepFilter2D correlates (no flip), so odd moments keep their sign
+        return cv2.sepFilter2D(image, cv2.CV_64F, gauss * offset ** a, gauss * offset ** b,
+                               borderType=cv2.BORDER_CONSTANT)
 
     n = len(_BASIS)
     scale = np.array([sigma_px ** (a + b) for a, b in _BASIS])  # conditions the normal equations

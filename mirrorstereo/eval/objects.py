@@ -49,8 +49,7 @@ from mirrorstereo.io import write_image
 from mirrorstereo.match import MatcherConfig, SgmConfig
 from mirrorstereo.recon import (MeasureConfig, max_disparity_px, measure_objects, points_from_depth, reconstruct_frame,
                                triangle_areas)
-from mirrorstereo.recon.measure import block_areas
-from mirrorstereo.recon.surface import object_surface
+from mirrorstereo.recon.measure import area_points, block_areas
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.runtime.remap import RemapRectifier
@@ -236,14 +235,10 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     P = calib.left.P_rect
     focal = (P[0, 0], P[1, 1])
 
-    def surface(depth, labels):  # the points the pipeline triangulates the area on
-        return None if measure.surface is None else points_from_depth(object_surface(depth, labels, focal,
-                                                                                    measure.surface), calib)
-
-    def by_label(depth, labels, background, area=True):
+    def by_label(depth, labels, background, area=True):  # area: on the surface the pipeline triangulates
         points = points_from_depth(depth, calib)
         return {m.label: m for m in measure_objects(points, labels, focal, background, measure,
-                                                    surface(depth, labels) if area else None)}
+                                                    area_points(depth, labels, calib, measure) if area else None)}
 
     depth = first.object_depth_mm  # the objects' own depth (no refinement here; checked both ways)
     true_on_measured = np.where(np.isfinite(depth), truth.depth_mm, np.nan).astype(np.float32)
@@ -257,7 +252,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         # themselves, not on a surface): 0 unless rays disagree
         "all_true": (by_label(truth.depth_mm, true_labels, wall, area=False), True),
     }
-    true_labels_area = surface(depth, true_labels)
+    true_labels_area = area_points(depth, true_labels, calib, measure)
     by_slope = _area_by_slope(truth.points_mm, points_from_depth(depth, calib) if true_labels_area is None
                               else true_labels_area, true_labels, focal, measure,
                               {tid: t.area_mm2 for tid, t in true.items()})

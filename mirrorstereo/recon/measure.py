@@ -327,6 +327,40 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
     return tuple(out)
 
 
+def area_points(depth_mm: np.ndarray, labels: np.ndarray, calib: RigCalibration,
+                config: MeasureConfig = MeasureConfig()) -> np.ndarray | None:
+    """The points :func:`measure_objects` triangulates the objects' areas on (its ``area_points_mm``): those of
+    :func:`~mirrorstereo.recon.surface.object_surface` of ``depth_mm``, or None where ``config.surface`` is
+    None (the measured points themselves).
+
+    Args:
+        depth_mm: (h, w) float depth of the rectified left view, mm, NaN where none.
+        labels: (h, w) int: objects 1..N, 0 background, negative no data.
+        calib: the rig's calibration (the rectified left view's rays and focal length).
+        config: see :class:`MeasureConfig` (``surface``).
+
+    Example:
+        >>> from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
+        >>> K = np.array([[500.0, 0, 40], [0, 500, 30], [0, 0, 1]])
+        >>> P = np.hstack([K, np.zeros((3, 1))])
+        >>> view = ViewCalibration(mirror=0, K=K, dist=np.zeros(5), R_rect=np.eye(3), P_rect=P)
+        >>> calib = RigCalibration((80, 60), (80, 60), view, view, np.eye(3), [-100.0, 0, 0], np.eye(4))
+        >>> depth = np.full((60, 80), 1000.0, np.float32)
+        >>> labels = np.zeros((60, 80), np.int32); labels[10:50, 10:70] = 1      # a noisy plate 800 mm away
+        >>> depth[10:50, 10:70] = 800 + np.random.default_rng(0).normal(0, 1, (40, 60))
+        >>> points = area_points(depth, labels, calib)
+        >>> inner = (slice(20, 40), slice(20, 60))
+        >>> points.shape, bool(np.abs(points[inner][..., 2] - 800).max() < 0.6 * np.abs(depth[inner] - 800).max())
+        ((60, 80, 3), True)
+        >>> area_points(depth, labels, calib, MeasureConfig(surface=None)) is None
+        True
+    """
+    if config.surface is None:
+        return None
+    P = calib.left.P_rect
+    return points_from_depth(object_surface(depth_mm, labels, (P[0, 0], P[1, 1]), config.surface), calib)
+
+
 @dataclass(frozen=True, eq=False)
 class ObjectReconstruction:
     """What :func:`reconstruct_objects` makes of one disparity; (h, w) is the rectified size.
@@ -385,8 +419,6 @@ def reconstruct_objects(left_bgr: np.ndarray, disparity: Disparity, calib: RigCa
         background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
     points = points_from_depth(depth, calib)
     P = calib.left.P_rect
-    focal = (P[0, 0], P[1, 1])
-    area_points = (None if measure.surface is None else
-                   points_from_depth(object_surface(depth, seg.labels, focal, measure.surface), calib))
-    objects = measure_objects(points, seg.labels, focal, background_depth, measure, area_points)
+    objects = measure_objects(points, seg.labels, (P[0, 0], P[1, 1]), background_depth, measure,
+                              area_points(depth, seg.labels, calib, measure))
     return ObjectReconstruction(seg.labels, depth, background_depth, points, objects)

@@ -40,8 +40,7 @@ from mirrorstereo.check import InputError, check_shape
 from mirrorstereo.match import Disparity, MatcherConfig, check_left_right, correct_pixel_locking, fill_holes, match
 from mirrorstereo.match.texture import textured, view_data, window_inside
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
-from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, measure_objects
-from mirrorstereo.recon.surface import object_surface
+from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, area_points, measure_objects
 from mirrorstereo.recon.traced import check_fit
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
@@ -253,10 +252,8 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
             object_depth = depth_from_disparity(classical.disparity_px, classical.valid & data, calib, depth_model,
                                                 rig)
         object_points = points if object_depth is depth else points_from_depth(object_depth, calib)
-        focal = (P[0, 0], P[1, 1])
-        area_points = (None if measure.surface is None else
-                       points_from_depth(object_surface(object_depth, labels, focal, measure.surface), calib))
-        measurements = measure_objects(object_points, labels, focal, background_depth, measure, area_points)
+        measurements = measure_objects(object_points, labels, (P[0, 0], P[1, 1]), background_depth, measure,
+                                       area_points(object_depth, labels, calib, measure))
         lap("measure")
     else:
         object_depth = None

@@ -414,7 +414,8 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
         print(f"segmentation: mean IoU {np.mean(ious):.3f} against the true object ids (worst {min(ious):.3f})")
     if args.pictures:
         print(f"pictures of the objects more than 5 % off (green: label and truth, red: label only, blue: truth "
-              f"only, yellow tint: matcher holes): {args.pictures}")
+              f"only, yellow tint: matcher holes; the view; then each pixel block's area over its footprint, truth "
+              f"and estimate, 0 to 4, red where a block counts none): {args.pictures}")
     if args.json:
         atomic_write_text(args.json, json.dumps(rows_to_json(rows), indent=1))
 
@@ -598,7 +599,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="also write every object's errors to this JSON file")
     p.add_argument("--pictures", default=None, metavar="DIR",
                    help="write a picture of each object whose area or volume is more than 5 %% off: its label "
-                        "against the truth (seed<N>-<kind>.png)")
+                        "against the truth, and its pixel blocks' areas in the truth and the estimate "
+                        "(seed<N>-<kind>.png)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_objects_check)
 

@@ -139,8 +139,24 @@ def _area_by_slope(true_points: np.ndarray, points: np.ndarray, labels: np.ndarr
             for label, total in true_area_mm2.items() if 0 < label < n}
 
 
+AREA_PICTURE_MAX = 4.0  # block area / footprint at the colour map's top: a block at 75 degrees
+
+
+def _block_area_panel(area_mm2: np.ndarray, footprint_mm2: float) -> np.ndarray:
+    """(H, W, 3) uint8 BGR: each 2x2 block's area over its footprint, viridis from 0 to AREA_PICTURE_MAX
+    (drawn at the block's top-left pixel), red where the block counts no area (a depth jump), black outside."""
+    padded = np.pad(np.asarray(area_mm2, np.float64), ((0, 1), (0, 1)), constant_values=np.nan)
+    inside = np.isfinite(padded)
+    level = np.clip(np.nan_to_num(padded) / footprint_mm2 / AREA_PICTURE_MAX * 255, 0, 255).astype(np.uint8)
+    panel = cv2.applyColorMap(level, cv2.COLORMAP_VIRIDIS)
+    panel[~inside] = 0
+    panel[inside & (padded == 0)] = (0, 0, 255)
+    return panel
+
+
 def object_picture(left_bgr: np.ndarray, labels: np.ndarray, truth: np.ndarray, holes: np.ndarray,
-                   margin_px: int = 20, zoom: int = 3) -> np.ndarray:
+                   margin_px: int = 20, zoom: int = 3,
+                   block_areas_mm2: tuple[np.ndarray, np.ndarray, float] | None = None) -> np.ndarray:
     """(h, w, 3) uint8 BGR picture of one object's label against its truth: the rectified left view around
     both, darkened, with green where the label and the truth agree, red where the label took what is not
     the object, blue where it missed the object, and the matcher's holes tinted yellow; the plain view beside it.
@@ -150,6 +166,10 @@ def object_picture(left_bgr: np.ndarray, labels: np.ndarray, truth: np.ndarray, 
         labels, truth: (H, W) bool, the watershed's label of the object and the object's true pixels.
         holes: (H, W) bool, where the matcher has no disparity.
         margin_px: context around the two, px; zoom: nearest-neighbour enlargement.
+        block_areas_mm2: optional (true, estimated, footprint): (H - 1, W - 1) float area of each of the
+            object's 2x2 blocks in the truth and in the estimate, mm^2 (NaN outside it,
+            :func:`~mirrorstereo.recon.block_areas`), and a pixel's footprint at the object, mm^2: two more
+            panels, each block's area over the footprint (viridis, 0 to 4; red: a block that counts none).
     """
     rows, cols = np.nonzero(labels | truth)
     if rows.size == 0:
@@ -162,8 +182,11 @@ def object_picture(left_bgr: np.ndarray, labels: np.ndarray, truth: np.ndarray, 
     view[labels & ~truth] = (0, 0, 255)
     view[truth & ~labels] = (255, 0, 0)
     view[holes] = (view[holes] * 0.6 + np.array([0, 200, 200]) * 0.4).astype(np.uint8)
-    pair = np.hstack([view[box], left_bgr[box]])
-    return cv2.resize(pair, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_NEAREST)
+    panels = [view[box], left_bgr[box]]
+    if block_areas_mm2 is not None:
+        true_mm2, estimate_mm2, footprint_mm2 = block_areas_mm2
+        panels += [_block_area_panel(true_mm2, footprint_mm2)[box], _block_area_panel(estimate_mm2, footprint_mm2)[box]]
+    return cv2.resize(np.hstack(panels), None, fx=zoom, fy=zoom, interpolation=cv2.INTER_NEAREST)
 
 
 def _relative(estimate, truth) -> dict[str, float]:
@@ -257,6 +280,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                               else true_labels_area, true_labels, focal, measure,
                               {tid: t.area_mm2 for tid, t in true.items()})
     score = match_objects(first.labels, ids)
+    pictured_blocks = None
     out = []
     missed = dict.fromkeys(QUANTITIES, np.nan)  # an object the watershed did not find has no measurement
     for tid, pid, iou in zip(score.truth_ids, score.assignment, score.iou):
@@ -275,9 +299,19 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                                 float(iou), by_slope[tid]))
         if pictures is not None and not all(abs(errors[depth_models[0]][q]) <= within for q in ("area", "volume")):
             holes = ~np.isfinite(first.object_depth_mm) & (first.labels >= 0)
+            if pictured_blocks is None:  # the truth's blocks and the estimate's, as measured (on its surface)
+                estimate_points = area_points(depth, first.labels, calib, measure)
+                pictured_blocks = (block_areas(truth.points_mm, true_labels, focal, measure),
+                                   block_areas(points_from_depth(depth, calib) if estimate_points is None
+                                               else estimate_points, first.labels, focal, measure))
+            (true_area, true_block), (estimate_area, estimate_block) = pictured_blocks
+            footprint = float(np.nanmedian(truth.depth_mm[own])) ** 2 / (focal[0] * focal[1])
+            blocks = (np.where(true_block == tid, true_area, np.nan),
+                      np.where((estimate_block == pid) & (pid > 0), estimate_area, np.nan), footprint)
             Path(pictures).mkdir(parents=True, exist_ok=True)
             write_image(Path(pictures) / f"seed{seed}-{out[-1].kind}.png",
-                        object_picture(first.left_bgr, (first.labels == pid) & (pid > 0), ids == tid, holes))
+                        object_picture(first.left_bgr, (first.labels == pid) & (pid > 0), ids == tid, holes,
+                                       block_areas_mm2=blocks))
     return out
 
 

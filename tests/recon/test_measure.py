@@ -353,6 +353,29 @@ def test_an_object_the_watershed_does_not_find_is_counted_not_a_crash(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["seed1-box.png", "seed1-cylinder.png", "seed1-sphere.png"]
 
 
+def test_object_picture_shows_the_blocks_areas_of_truth_and_estimate():
+    # two more panels: each block's area over its footprint (viridis), red where a block counts none
+    # (a depth jump), black outside the object
+    from mirrorstereo.eval.objects import object_picture
+
+    left = np.full((30, 40, 3), 128, np.uint8)
+    mask = np.zeros((30, 40), bool)
+    mask[10:20, 10:25] = True
+    true_area = np.where(mask[:-1, :-1], 2.0, np.nan)
+    estimate = true_area.copy()
+    estimate[12, 12] = 0.0  # a block across a jump
+    plain = object_picture(left, mask, mask, np.zeros_like(mask), margin_px=2, zoom=1)
+    both = object_picture(left, mask, mask, np.zeros_like(mask), margin_px=2, zoom=1,
+                          block_areas_mm2=(true_area, estimate, 1.0))
+    width = plain.shape[1] // 2
+    assert both.shape == (plain.shape[0], 4 * width, 3)
+    truth_panel, estimate_panel = both[:, 2 * width:3 * width], both[:, 3 * width:]
+    red = np.all(estimate_panel == (0, 0, 255), axis=-1)
+    assert red.sum() == 1 and not np.all(truth_panel == (0, 0, 255), axis=-1).any()
+    assert np.all(truth_panel[0, 0] == 0)  # outside the object
+    np.testing.assert_array_equal(truth_panel[~red], estimate_panel[~red])  # the same areas elsewhere
+
+
 def test_band_what_if_counts_objects_with_one_band_exact_and_with_one_band_alone():
     # two objects whose bands cancel (+6 % faces, -6 % rims: the total is inside 5 %) and one whose rims
     # alone are wrong (-8 %): with the rims exact the first two fall out and the third comes in; the rims

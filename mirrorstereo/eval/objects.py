@@ -258,27 +258,29 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     P = calib.left.P_rect
     focal = (P[0, 0], P[1, 1])
 
-    def by_label(depth, labels, background, area=True):  # area: on the surface the pipeline triangulates
-        points = points_from_depth(depth, calib)
+    def by_label(points, labels, background, area):  # area: the points the pipeline triangulates it on
         return {m.label: m for m in measure_objects(points, labels, focal, background, measure,
-                                                    area_points(depth, labels, calib, measure) if area else None)}
+                                                    points if area is None else area)}
 
     depth = first.object_depth_mm  # the objects' own depth (no refinement here; checked both ways)
+    points = points_from_depth(depth, calib)
     true_on_measured = np.where(np.isfinite(depth), truth.depth_mm, np.nan).astype(np.float32)
+    # each surface once: the measured and true-wall rows share one, the slope table the true-labels row's
+    surfaces = {"measured": area_points(depth, first.labels, calib, measure),
+                "true_labels": area_points(depth, true_labels, calib, measure)}
     background = first.background_depth_mm
     variants = {  # (measurements, labelled by the truth's ids)
-        "measured": (by_label(depth, first.labels, background), False),
-        "true_depth": (by_label(true_on_measured, first.labels, background), False),
-        "true_labels": (by_label(depth, true_labels, background), True),
-        "true_wall": (by_label(depth, first.labels, wall), False),
+        "measured": (by_label(points, first.labels, background, surfaces["measured"]), False),
+        "true_depth": (by_label(points_from_depth(true_on_measured, calib), first.labels, background,
+                                area_points(true_on_measured, first.labels, calib, measure)), False),
+        "true_labels": (by_label(points, true_labels, background, surfaces["true_labels"]), True),
+        "true_wall": (by_label(points, first.labels, wall, surfaces["measured"]), False),
         # the true depth through the estimate's own path (points_from_depth; the area on the points
         # themselves, not on a surface): 0 unless rays disagree
-        "all_true": (by_label(truth.depth_mm, true_labels, wall, area=False), True),
+        "all_true": (by_label(points_from_depth(truth.depth_mm, calib), true_labels, wall, None), True),
     }
-    true_labels_area = area_points(depth, true_labels, calib, measure)
-    by_slope = _area_by_slope(truth.points_mm, points_from_depth(depth, calib) if true_labels_area is None
-                              else true_labels_area, true_labels, focal, measure,
-                              {tid: t.area_mm2 for tid, t in true.items()})
+    by_slope = _area_by_slope(truth.points_mm, points if surfaces["true_labels"] is None else surfaces["true_labels"],
+                              true_labels, focal, measure, {tid: t.area_mm2 for tid, t in true.items()})
     score = match_objects(first.labels, ids)
     pictured_blocks = None
     out = []
@@ -300,10 +302,9 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         if pictures is not None and not all(abs(errors[depth_models[0]][q]) <= within for q in ("area", "volume")):
             holes = ~np.isfinite(first.object_depth_mm) & (first.labels >= 0)
             if pictured_blocks is None:  # the truth's blocks and the estimate's, as measured (on its surface)
-                estimate_points = area_points(depth, first.labels, calib, measure)
+                measured = points if surfaces["measured"] is None else surfaces["measured"]
                 pictured_blocks = (block_areas(truth.points_mm, true_labels, focal, measure),
-                                   block_areas(points_from_depth(depth, calib) if estimate_points is None
-                                               else estimate_points, first.labels, focal, measure))
+                                   block_areas(measured, first.labels, focal, measure))
             (true_area, true_block), (estimate_area, estimate_block) = pictured_blocks
             footprint = float(np.nanmedian(truth.depth_mm[own])) ** 2 / (focal[0] * focal[1])
             blocks = (np.where(true_block == tid, true_area, np.nan),

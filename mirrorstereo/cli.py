@@ -248,7 +248,8 @@ def cmd_reconstruct(args: argparse.Namespace) -> None:
     rig = _load_rig(args.rig) if args.depth_model == "mirror" else None
     matcher = setup.matcher
     print(f"reconstruct: {args.frame} ({frame.shape[1]}x{frame.shape[0]}), matcher {matcher.name}, disparity "
-          f"0..{matcher.max_disparity_px} px, depth model {args.depth_model}, refinement {setup.refinement}", flush=True)
+          f"0..{matcher.max_disparity_px} px, depth model {args.depth_model}, refinement {setup.refinement}",
+          flush=True)
     result = reconstruct_frame(frame, calib, matcher, setup.rectifier, rig=rig, depth_model=args.depth_model,
                                refine=setup.refiner, fill=setup.fill)
     for stage, seconds in result.timings_s.items():
@@ -364,8 +365,8 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
 
     from mirrorstereo.calib.simulated import simulated_calibration
     from mirrorstereo.config import resolve_config
-    from mirrorstereo.eval.objects import (band_what_if_table, budget_table, objects_matcher, rows_to_json,
-                                           scene_object_errors, slope_table)
+    from mirrorstereo.eval.objects import (band_what_if_table, budget_table, conditioning_table, objects_matcher,
+                                           rows_to_json, scene_object_errors, slope_table)
     from mirrorstereo.io.atomic import atomic_write_text
     from mirrorstereo.match import SgmConfig
     from mirrorstereo.rectify import rectification_maps
@@ -409,6 +410,9 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     print("objects whose area (true labels) would be within 5 % if the blocks of one band were exact, and if "
           "that band were the only one in error (the bands' errors add up, and cancel)")
     print(band_what_if_table(rows))
+    print("objects whose area is within 5 %, by the largest jump of their true area itself when its depth-jump cut "
+          "moves by a degree between 75 and 85 (a flat face near the 80 degree cut: the truth is ill-posed)")
+    print(conditioning_table(rows))
     if rows:
         ious = [r.iou for r in rows]
         print(f"segmentation: mean IoU {np.mean(ious):.3f} against the true object ids (worst {min(ious):.3f})")

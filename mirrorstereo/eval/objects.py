@@ -63,6 +63,8 @@ KINDS = ("sphere", "box", "cylinder")
 QUANTITIES = ("distance", "area", "volume")
 VARIANTS = ("measured", "true_depth", "true_labels", "true_wall", "all_true")
 SLOPE_BINS_DEG = (0.0, 40.0, 60.0, 70.0, 90.0)  # bands of the true surface's slope; then "cut"
+TRUTH_CUTS_DEG = tuple(float(c) for c in range(75, 86))  # the true area measured again with these cuts, deg
+JUMP_EDGES = (0.02, 0.05)  # bands of its largest jump between them that the conditioning table counts in
 
 
 def slope_bands() -> tuple[str, ...]:
@@ -86,6 +88,8 @@ class ObjectErrors:
         iou: intersection over union of the watershed's label it was matched with and its true pixels.
         area_by_slope: per band of :func:`slope_bands`: {``share``: the band's part of the true area,
             ``error``: what the estimate's blocks there add to the ``true_labels`` area error}, fractions.
+        area_truth_jump: how far the true area itself jumps when its depth-jump cut moves by a degree
+            (:func:`area_truth_jump`), a fraction of the true area; NaN where not measured.
     """
 
     seed: int
@@ -96,6 +100,7 @@ class ObjectErrors:
     budget: dict[str, dict[str, float]]
     iou: float
     area_by_slope: dict[str, dict[str, float]]
+    area_truth_jump: float = math.nan
 
 
 def objects_matcher(calib: RigCalibration, name: str = "sgm", sgm: SgmConfig = SgmConfig()) -> MatcherConfig:
@@ -115,6 +120,53 @@ def block_slope_deg(points_mm: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         cosine = np.abs(np.sum(normal * sight, -1)) / (np.linalg.norm(normal, axis=-1) * np.linalg.norm(sight, axis=-1))
     return np.degrees(np.arccos(np.clip(cosine, 0.0, 1.0)))
+
+
+def area_truth_jump(points_mm: np.ndarray, ids: np.ndarray, focal: tuple[float, float],
+                    measure: MeasureConfig = MeasureConfig(), cuts_deg: tuple[float, ...] = TRUTH_CUTS_DEG
+                    ) -> dict[int, float]:
+    """How ill-posed each true object's area is: the largest change of its true area between neighbouring
+    depth-jump cuts ``cuts_deg``, over its area at ``measure.max_slope_deg``.
+
+    The truth's area drops every 2x2 block steeper than ``max_slope_deg`` as a depth jump. On a curved
+    surface the blocks' slopes are spread, and moving the cut by a degree changes the area smoothly (a
+    sphere: under 2 % per degree on the default rig); a flat face has one slope for all its blocks, and a
+    face near the cut counts several times its footprint on one side of it (4.8 at 78 degrees) and none on
+    the other. Where an object's area jumps like that, an estimate of its depth cannot be expected to land
+    within a few per cent of the truth: a slope error of a degree moves the face across the cut.
+
+    Args:
+        points_mm: (H, W, 3) true points, mm, NaN where none.
+        ids: (H, W) int true object ids (0 background, negative none).
+        focal: (fx, fy) of the view, px.
+        measure: the measurement settings of the truth.
+        cuts_deg: increasing cuts, degrees (each in (0, 90)); the default 75 to 85 in steps of 1.
+
+    Returns:
+        {id: jump, a fraction} for every id > 0 with an area at every cut.
+
+    Example:
+        >>> v, u = np.mgrid[0:40, 0:60].astype(np.float64)
+        >>> f, z = 500.0, np.full((40, 60), 1000.0)       # a plate face-on, 20 px wide, 1000 mm away
+        >>> z[:, 40:] = 1000 + np.tan(np.radians(78)) * 1000 / f * np.clip(u[:, 40:] - 40, 0, 4)
+        >>> points = np.stack([(u - 30) * z / f, (v - 20) * z / f, z], axis=-1)
+        >>> ids = np.zeros((40, 60), np.int32); ids[5:35, 20:44] = 1   # and beside it 4 px at 78 degrees
+        >>> round(area_truth_jump(points, ids, (f, f))[1], 2)  # the steep face counts from a cut at 78 up
+        0.42
+        >>> ids[:, 40:] = 0; area_truth_jump(points, ids, (f, f))[1]
+        0.0
+    """
+    labels = np.maximum(ids, 0)
+    areas: dict[int, list[float]] = {}
+    for cut in tuple(cuts_deg) + (measure.max_slope_deg,):
+        for m in measure_objects(points_mm, labels, focal, None, replace(measure, max_slope_deg=float(cut))):
+            areas.setdefault(m.label, []).append(m.area_mm2)
+    out = {}
+    for label, area in areas.items():
+        area = np.asarray(area)
+        if len(area) == len(cuts_deg) + 1 and np.all(np.isfinite(area)) and area[-1] > 0:
+            out[label] = float(np.max(np.abs(np.diff(area[:-1]))) / area[-1]) if len(area) > 2 else 0.0
+    return out
 
 
 def _area_by_slope(true_points: np.ndarray, points: np.ndarray, labels: np.ndarray, focal: tuple[float, float],
@@ -281,6 +333,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     }
     by_slope = _area_by_slope(truth.points_mm, points if surfaces["true_labels"] is None else surfaces["true_labels"],
                               true_labels, focal, measure, {tid: t.area_mm2 for tid, t in true.items()})
+    jump = area_truth_jump(truth.points_mm, true_labels, focal, measure)
     score = match_objects(first.labels, ids)
     pictured_blocks = None
     out = []
@@ -298,7 +351,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                   (_relative(found[pid], t) if pid in found else dict(missed))
                   for name, (found, truth_labelled) in variants.items()}
         out.append(ObjectErrors(seed, scene.objects[tid].kind, t.distance_mm, depth_error, errors, budget,
-                                float(iou), by_slope[tid]))
+                                float(iou), by_slope[tid], jump.get(tid, math.nan)))
         if pictures is not None and not all(abs(errors[depth_models[0]][q]) <= within for q in ("area", "volume")):
             holes = ~np.isfinite(first.object_depth_mm) & (first.labels >= 0)
             if pictured_blocks is None:  # the truth's blocks and the estimate's, as measured (on its surface)
@@ -398,6 +451,43 @@ def band_what_if_table(rows: list[ObjectErrors], within: float = 0.05) -> str:
     for name, by_kind in counts.items():
         cells = [f"exact {by_kind[kind][0]}/{by_kind[kind][2]}, alone {by_kind[kind][1]}/{by_kind[kind][2]}"
                  if kind in by_kind else "-" for kind in ("all",) + KINDS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def jump_bands(edges: tuple[float, ...] = JUMP_EDGES) -> tuple[str, ...]:
+    """Names of the conditioning table's bands of the true area's jump: ``< 2 %``, ``2-5 %``, ``>= 5 %``."""
+    cuts = [f"{100 * e:g}" for e in edges]
+    return (f"< {cuts[0]} %",) + tuple(f"{a}-{b} %" for a, b in zip(cuts[:-1], cuts[1:])) + (f">= {cuts[-1]} %",)
+
+
+def conditioning(rows: list[ObjectErrors], variant: str = "measured", within: float = 0.05,
+                 edges: tuple[float, ...] = JUMP_EDGES) -> dict[str, dict[str, tuple[int, int]]]:
+    """{band of :func:`jump_bands` (then ``unknown``): {kind or ``all``: (objects whose ``variant`` area is
+    within ``within``, objects)}}: the area's hits split by how well its truth is posed
+    (:attr:`ObjectErrors.area_truth_jump`; an object the watershed did not find counts as a miss)."""
+    names = jump_bands(edges) + ("unknown",)
+    jump = np.array([r.area_truth_jump for r in rows], np.float64)
+    band = np.where(np.isnan(jump), len(names) - 1, np.searchsorted(np.asarray(edges), np.nan_to_num(jump),
+                                                                    side="right"))
+    hit = np.array([abs(r.budget[variant]["area"]) <= within for r in rows], bool)  # NaN compares False
+    kinds = np.array([r.kind for r in rows])
+    out: dict[str, dict[str, tuple[int, int]]] = {}
+    for index, name in enumerate(names):
+        for kind in ("all",) + KINDS:
+            own = (band == index) & ((kinds == kind) | (kind == "all"))
+            if own.any():
+                out.setdefault(name, {})[kind] = (int(hit[own].sum()), int(own.sum()))
+    return out
+
+
+def conditioning_table(rows: list[ObjectErrors], variant: str = "measured", within: float = 0.05) -> str:
+    """Markdown of :func:`conditioning`: per band of the true area's jump, objects within ``within`` of
+    those in the band, per kind."""
+    lines = ["| true area's largest jump per degree of its cut | all objects | sphere | box | cylinder |",
+             "| --- | --- | --- | --- | --- |"]
+    for name, by_kind in conditioning(rows, variant, within).items():
+        cells = [f"{by_kind[kind][0]}/{by_kind[kind][1]}" if kind in by_kind else "-" for kind in ("all",) + KINDS]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

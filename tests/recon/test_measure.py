@@ -249,6 +249,10 @@ def test_rendered_objects_depth_distance_area_volume():
         assert sum(b["error"] for b in bands) == pytest.approx(r.budget["true_labels"]["area"], abs=1e-9)
         if r.kind == "sphere":  # of a sphere's cap to 80 deg, (cos 70 - cos 80) / (1 - cos 80) = 20 % lies beyond 70
             assert r.area_by_slope["70-90"]["share"] > 0.1
+            # and its true area grows smoothly with the cut: (sin 81 - sin 80) / (1 - cos 80) = 0.4 % per degree
+            # on the smooth sphere, 1.5-1.9 % here on the pixel grid (seeds 0-9 and 100-199: all under 5 %)
+            assert 0 < r.area_truth_jump < 0.03, r.area_truth_jump
+        assert np.isfinite(r.area_truth_jump)
     # depth: median relative error of each object's pixels within 1 % (the bound); seeds 0-9
     # (30 objects): median 0.27 %, 26 of 30 within 1 %, worst 2.1 % (a cylinder at 900 mm)
     assert pinhole["depth"].max() <= 0.01, pinhole["depth"]
@@ -374,6 +378,47 @@ def test_object_picture_shows_the_blocks_areas_of_truth_and_estimate():
     assert red.sum() == 1 and not np.all(truth_panel == (0, 0, 255), axis=-1).any()
     assert np.all(truth_panel[0, 0] == 0)  # outside the object
     np.testing.assert_array_equal(truth_panel[~red], estimate_panel[~red])  # the same areas elsewhere
+
+
+def test_a_face_near_the_cut_makes_the_true_area_jump():
+    # a box's side face at 78 degrees counts 4.8 times its footprint with the cut past 78 and none before:
+    # the true area jumps by the face's share between two cuts a degree apart; a face at 70 degrees never
+    from mirrorstereo.eval.objects import area_truth_jump
+
+    labels = np.zeros((H, W), np.int32)
+    labels[30:61, 40:100] = 1
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    rays = np.stack([(u - CX) / F_PX, (v - CY) / F_PX, np.ones_like(u)], -1)
+    for tilt_deg, jumps in ((77.5, True), (70.0, False)):
+        # columns 90-99: the side face, each pixel's depth step tan(tilt) times its own pixel's width, so
+        # that every block of the face is cut at the same slope
+        ramp = np.clip(np.arange(W) - 90, 0, 10)[None, :]
+        z = 800.0 * (1 + np.tan(math.radians(tilt_deg)) / F_PX) ** ramp * np.ones((H, 1))
+        points = rays * z[..., None]
+        jump = area_truth_jump(points, labels, (F_PX, F_PX))[1]
+        face = triangle_areas(points, (F_PX, F_PX), 89.9)[30:60, 90:99].sum()
+        total = triangle_areas(points, (F_PX, F_PX), 89.9)[30:60, 40:99].sum()
+        if jumps:
+            assert jump == pytest.approx(face / total, rel=0.05), (jump, face / total)
+        else:
+            assert jump < 1e-9
+
+
+def test_conditioning_splits_the_hits_by_the_truths_jump():
+    from mirrorstereo.eval.objects import ObjectErrors, conditioning, conditioning_table
+
+    def row(kind, area_error, jump):
+        return ObjectErrors(0, kind, 500.0, {}, {}, {"measured": {"area": area_error}}, 1.0, {}, jump)
+
+    rows = [row("box", 0.01, 0.0), row("box", 0.2, 0.3), row("box", 0.04, 0.06), row("sphere", 0.06, 0.015),
+            row("sphere", 0.03, 0.03), row("cylinder", math.nan, 0.01), row("cylinder", 0.0, math.nan)]
+    counts = conditioning(rows)
+    assert counts["< 2 %"] == {"all": (1, 3), "sphere": (0, 1), "box": (1, 1), "cylinder": (0, 1)}
+    assert counts["2-5 %"] == {"all": (1, 1), "sphere": (1, 1)}
+    assert counts[">= 5 %"] == {"all": (1, 2), "box": (1, 2)}
+    assert counts["unknown"] == {"all": (1, 1), "cylinder": (1, 1)}
+    table = conditioning_table(rows)
+    assert "| >= 5 % | 1/2 | - | 1/2 | - |" in table and table.count("\n") == 5
 
 
 def test_band_what_if_counts_objects_with_one_band_exact_and_with_one_band_alone():

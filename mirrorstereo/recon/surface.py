@@ -14,9 +14,15 @@ mixed with the wall. The two errors cancel on average and scatter per object; ea
 * **The rim** (within ``rim_px``): each pixel takes the depth of a profile along the outline's normal,
   continued from where the fit is sound (``rim_px + 1`` inside). At an occluding contour a smooth surface
   turns parallel to the line of sight; so where the fit's curvature there agrees (within
-  ``curvature_ratio``) with that of the circle that continues its slope and turns parallel to the line
-  of sight at the outline, the profile is that circle; elsewhere (a box's edge: a face that ends, with no
-  curvature) it is the fit's tangent line. Holes in the rim are filled the same way.
+  ``curvature_ratio``) with that of the circle through the fit's depths at the start and ``secant_px``
+  further in that turns parallel to the line of sight at the outline, the profile is that circle;
+  elsewhere (a box's edge: a face that ends, with no curvature) it is the line through the same two
+  depths. Holes in the rim are filled the same way. The two depths, not the fit's slope at the start,
+  fix the profile: beside the outline the matcher's depth is mixed with the wall behind, so the slope
+  there is noisy and biased (rendered spheres, 5 px in: median absolute error 7 degrees, +7 degrees and
+  +2 mm deep where the wall lies to the left, the side only the left view sees); a secant over
+  6 px averages it out. Where the inner depth is missing (a narrow object) the fit's own slope at the
+  start sets the circle and the line.
 
 The profile works in pixel columns times the fit's lateral pixel size (Z / f at its depth), in which a line
 of sight is a vertical line: the circle meets the outline with a vertical tangent, exactly as a surface meets
@@ -29,7 +35,10 @@ measured points -> on this surface of the pixel-locking corrected depth
 seeds 100-129 50 -> 57 of 90 (the settings were chosen there), 130-199 102 -> 123 of 210, test seeds 0-9
 19 -> 24 of 30, held-out seeds 200-299 153 -> 186 of 300; the worst error on the test seeds 37 -> 11 %.
 With the rim's circle turned off (the tangent line everywhere) 46 of the 90, with the inside left
-unsmoothed 33 (both at ``sigma_px`` 3, which gave 55).
+unsmoothed 33 (both at ``sigma_px`` 3, which gave 55). Those figures are with the fit's slope at the
+start (``secant_px`` 0); the secant (6 px, chosen on seeds 100-199: 179 -> 195 of 300) gives test seeds
+0-9 24 -> 26 of 30, held-out 200-299 189 -> 192 of 300, the median error there 3.6 -> 3.4 % and objects
+more than 10 % off 91 -> 76 of 630 over all those seeds.
 
 Example:
     >>> import numpy as np
@@ -71,11 +80,17 @@ class SurfaceConfig:
         sigma_px: the Gaussian weight of the local quadric fit, px (> 0): 2 px 55, 2.5 px 57, 3 px 55, 3.5 px 55.
         curvature_ratio: the fit's curvature may differ by this factor from the circle's for the rim to be
             taken as an occluding contour (> 1): 1.5 gave 53, 2 gave 55, 3 gave 55 (at ``sigma_px`` 3).
+        secant_px: the rim's profile passes through the fit's depths at its start and this far further in
+            along the normal, px (>= 0; 0: the fit's slope at the start sets it). On seeds 100-199: 0 px
+            179, 3 px 189, 4 px 193, 6 px 195, 8 px 193, 10 px 189 objects of 300 within 5 %; with 6 px the
+            other settings stay best on 100-129 (rim 3/4/5 px 49/58/50, sigma 2/2.5/3 px 56/58/57,
+            curvature ratio 1.5/2/3 54/58/53).
     """
 
     rim_px: float = 4.0
     sigma_px: float = 2.5
     curvature_ratio: float = 2.0
+    secant_px: float = 6.0
 
     def __post_init__(self) -> None:
         if not self.rim_px > 0:
@@ -84,6 +99,8 @@ class SurfaceConfig:
             raise ValueError(f"sigma_px: expected a value > 0, got {self.sigma_px}")
         if not self.curvature_ratio > 1:
             raise ValueError(f"curvature_ratio: expected a value > 1, got {self.curvature_ratio}")
+        if not self.secant_px >= 0:
+            raise ValueError(f"secant_px: expected a value >= 0, got {self.secant_px}")
 
 
 def fit_local_quadric(depth_mm: np.ndarray, mask: np.ndarray, sigma_px: float) -> dict[tuple[int, int], np.ndarray]:
@@ -167,16 +184,37 @@ def _complete_object(depth: np.ndarray, inside: np.ndarray, focal_px: float, con
     start_px = at(outline_px)
     lateral_mm = (start_px - outline_px[rows, cols]) * pixel_mm  # from the start out to the pixel
     to_outline_mm = (start_px - 0.5) * pixel_mm  # the outline lies half a pixel past the last pixel's centre
+    # the fit's depth secant_px further in along the normal, for the secant's profiles
+    inner_u = (cols + (step + config.secant_px) * nu).astype(np.float32)[None]
+    inner_v = (rows + (step + config.secant_px) * nv).astype(np.float32)[None]
+    rise_mm = z0 - cv2.remap(fit[(0, 0)].astype(np.float32), inner_u, inner_v, cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)[0].astype(np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):
-        sin_start = np.sin(np.arctan(np.maximum(slope, 0.0)))
-        # the circle through the start, with its slope, that turns parallel to the line of sight at the outline
-        radius_mm = to_outline_mm / np.maximum(1 - sin_start, 1e-6)
         curvature = second / (1 + slope ** 2) ** 1.5
-        agree = curvature * radius_mm
-        contour = (slope > 0) & (agree > 1 / config.curvature_ratio) & (agree < config.curvature_ratio)
+        # where the inner depth is missing (a narrow object), the fit's own slope at the start: the circle
+        # through the start with that slope that turns parallel to the line of sight at the outline
+        sin_start = np.sin(np.arctan(np.maximum(slope, 0.0)))
+        radius_mm = to_outline_mm / np.maximum(1 - sin_start, 1e-6)
         sin_at = np.clip(sin_start + lateral_mm / radius_mm, -1.0, 1.0)
         circle = z0 + radius_mm * (np.sqrt(1 - sin_start ** 2) - np.sqrt(1 - sin_at ** 2))
+        contour = (slope > 0) & (curvature * radius_mm > 1 / config.curvature_ratio) & (
+            curvature * radius_mm < config.curvature_ratio)
         tangent = z0 + slope * lateral_mm
+        # elsewhere the secant's: the circle through both depths that turns parallel to the line of sight at
+        # the outline, x (mm in from the outline) -> z_c - sqrt(2 R x - x^2); its depth s below z_c at the
+        # start solves r s^2 - 2 rise s - ((x_b - x_a) x_b + rise^2) = 0, r = (x_b - x_a) / x_a
+        near_mm, far_mm = to_outline_mm, to_outline_mm + config.secant_px * pixel_mm
+        ratio = (far_mm - near_mm) / near_mm
+        below = (rise_mm + np.sqrt(rise_mm ** 2 + ratio * ((far_mm - near_mm) * far_mm + rise_mm ** 2))) / ratio
+        secant_radius_mm = (below ** 2 + near_mm ** 2) / (2 * near_mm)
+        x_mm = (outline_px[rows, cols] - 0.5) * pixel_mm
+        secant_circle = z0 + below - np.sqrt(np.maximum(x_mm * (2 * secant_radius_mm - x_mm), 0.0))
+        agree = curvature * secant_radius_mm
+        secant_contour = (rise_mm > 0) & (agree > 1 / config.curvature_ratio) & (agree < config.curvature_ratio)
+        secant_tangent = z0 + rise_mm / (far_mm - near_mm) * lateral_mm
+    secant = np.isfinite(rise_mm) & (config.secant_px > 0)
+    circle, tangent = np.where(secant, secant_circle, circle), np.where(secant, secant_tangent, tangent)
+    contour = np.where(secant, secant_contour, contour)
     profile = np.where(contour, circle, tangent)
     done = np.isfinite(profile)
     out[rows[done], cols[done]] = profile[done]

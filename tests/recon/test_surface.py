@@ -33,15 +33,13 @@ def _outline_px(labels):
     return cv2.distanceTransform(np.pad(labels > 0, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
 
 
-def test_a_spheres_flattened_rim_is_continued_to_its_occluding_contour():
-    # a 40 mm ball at 800 mm (25 px radius, 1.6 mm pixels), 0.5 mm noise, its outer 3 px flattened to the
-    # depth just inside them, as a window matcher returns a rim: the area is 15 % short; on the surface
-    # the rim turns to the line of sight at the outline (observed -5.8 %; from the noise-free depth -2.8 %)
+def _flattened_sphere(noise_seed):
+    """(true, flat, labels): a 40 mm ball at 800 mm (25 px radius, 1.6 mm pixels) with 0.5 mm noise, its outer
+    3 px flattened to the depth just inside them, as a window matcher returns a rim."""
     true = _sphere(np.array([5.0, -3.0, 800.0]), 40.0)
     labels = np.isfinite(true).astype(np.int32)
     outline = _outline_px(labels)
-    rng = np.random.default_rng(0)
-    measured = true + rng.normal(0, 0.5, true.shape)
+    measured = true + np.random.default_rng(noise_seed).normal(0, 0.5, true.shape)
     rim = (labels > 0) & (outline <= 3)
     ring = (labels > 0) & (outline > 3) & (outline <= 5)
     # each rim pixel takes the depth of the nearest pixel of the ring inside it
@@ -51,17 +49,42 @@ def test_a_spheres_flattened_rim_is_continued_to_its_occluding_contour():
     ring_values[nearest[ring]] = measured[ring]
     flat = measured.copy()
     flat[rim] = ring_values[nearest[rim]]
+    return true, flat, labels
+
+
+def test_a_spheres_flattened_rim_is_continued_to_its_occluding_contour():
+    # the flattened rim makes the area 15 % short; on the surface the rim turns to the line of sight at
+    # the outline (observed -1.2 %; from the noise-free depth -1.6 %)
+    true, flat, labels = _flattened_sphere(0)
+    rim = (labels > 0) & (_outline_px(labels) <= 3)
     truth_area = _area(true, labels)
     flat_error = _area(flat, labels) / truth_area - 1
     surface = object_surface(flat.astype(np.float32), labels, (F_PX, F_PX))
     error = _area(surface, labels) / truth_area - 1
     assert flat_error < -0.12, flat_error
-    assert abs(error) < 0.08 and abs(error) < 0.5 * abs(flat_error), (flat_error, error)
+    assert abs(error) < 0.03 and abs(error) < 0.5 * abs(flat_error), (flat_error, error)
     rim_error = np.abs(surface - true)[rim].mean()
-    assert rim_error < 0.5 * np.abs(flat - true)[rim].mean(), rim_error  # observed 2.1 mm against 6.8 mm
-    # from the noise-free depth the completed rim is closer still
+    assert rim_error < 0.25 * np.abs(flat - true)[rim].mean(), rim_error  # observed 1.2 mm against 6.8 mm
+    # from the noise-free depth the completed rim is as close
     exact = object_surface(true.astype(np.float32), labels, (F_PX, F_PX))
-    assert abs(_area(exact, labels) / truth_area - 1) < 0.04
+    assert abs(_area(exact, labels) / truth_area - 1) < 0.03
+
+
+@pytest.mark.parametrize("noise_seed", range(5))
+def test_the_rims_circle_through_a_secant_beats_the_fits_slope_at_one_point(noise_seed):
+    # the circle through the fit's depths at the profile's start and secant_px further in, against the one
+    # through the start with the fit's slope there (secant_px=0): over noise seeds 0-4 the area error
+    # 3.7-7.7 % -> 1.0-3.9 %, the rim's mean error 1.6-2.5 -> 1.0-1.7 mm
+    true, flat, labels = _flattened_sphere(noise_seed)
+    rim = (labels > 0) & (_outline_px(labels) <= 3)
+    truth_area = _area(true, labels)
+    errors = {}
+    for secant_px in (0.0, 6.0):
+        surface = object_surface(flat.astype(np.float32), labels, (F_PX, F_PX), SurfaceConfig(secant_px=secant_px))
+        errors[secant_px] = (abs(_area(surface, labels) / truth_area - 1), np.abs(surface - true)[rim].mean())
+    (slope_area, slope_rim), (secant_area, secant_rim) = errors[0.0], errors[6.0]
+    assert secant_area < 0.05 and secant_area < 0.75 * slope_area, errors
+    assert secant_rim < 0.8 * slope_rim, errors
 
 
 def test_a_noisy_planes_area_loses_the_noise_and_its_edges_stay_on_the_plane():
@@ -102,7 +125,8 @@ def test_the_surface_changes_only_objects_it_can_fit():
 
 
 @pytest.mark.parametrize("field, value", [("rim_px", 0.0), ("sigma_px", -1.0), ("curvature_ratio", 1.0),
-                                          ("sigma_px", float("nan"))])
+                                          ("sigma_px", float("nan")), ("secant_px", -1.0),
+                                          ("secant_px", float("nan"))])
 def test_bad_surface_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         SurfaceConfig(**{field: value})

@@ -89,9 +89,9 @@ def test_the_rims_circle_through_a_secant_beats_the_fits_slope_at_one_point(nois
 
 def test_a_noisy_planes_area_loses_the_noise_and_its_edges_stay_on_the_plane():
     # a plane tilted about both axes, 700 mm away (1.4 mm pixels), 0.5 mm noise: each step between pixels
-    # is area, +18 %; on the surface +0.4 %. Its edges are a face that ends, not a contour: the fit's
-    # tangent continues it (median 0.2 mm off the plane in the rim; a corner, whose normal is a diagonal,
-    # is the worst, 6.4 mm)
+    # is area, +18 %; on the surface +0.2 %. Its edges are a face that ends, not a contour: the line
+    # through the fit's depths at 5 and 11 px in continues it (median 0.17 mm off the plane in the rim,
+    # worst 1.2 mm; the fit's own slope at 5 px: 0.32 and 1.4 mm)
     normal, point = np.array([0.3, -0.2, 1.0]), np.array([0.0, 0.0, 700.0])
     labels = np.zeros((H, W), np.int32)
     labels[30:90, 35:105] = 1

@@ -242,6 +242,11 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     assert all(out.count(f"| {band} | exact ") == 1 for band in ("0-40", "70-90", "cut")) and "/3, alone " in out
     rows = json.loads((tmp_path / "o.json").read_text())
     assert sorted(r["kind"] for r in rows) == ["box", "cylinder", "sphere"]
+    # the hits by how ill-posed each true area is: every object in one band, its jump in the JSON
+    table = out.split("| true area's largest jump per degree of its cut |")[1].split("segmentation:")[0]
+    counts = [row.split("|")[2].strip() for row in table.strip().splitlines()[2:]]
+    assert sum(int(c.split("/")[1]) for c in counts) == 3, table
+    assert all(0 <= r["area_truth_jump"] < 10 for r in rows)
     mean_iou = float(out.split("segmentation: mean IoU ")[1].split()[0])
     assert mean_iou == pytest.approx(np.mean([r["iou"] for r in rows]), abs=5e-4) and mean_iou > 0.85
     for r in rows:

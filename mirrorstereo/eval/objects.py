@@ -129,8 +129,8 @@ def area_truth_jump(points_mm: np.ndarray, ids: np.ndarray, focal: tuple[float, 
     depth-jump cuts ``cuts_deg``, over its area at ``measure.max_slope_deg``.
 
     The truth's area drops every 2x2 block steeper than ``max_slope_deg`` as a depth jump. On a curved
-    surface the blocks' slopes are spread, and moving the cut by a degree changes the area smoothly (a
-    sphere: under 2 % per degree on the default rig); a flat face has one slope for all its blocks, and a
+    surface the blocks' slopes are spread, and moving the cut by a degree changes the area smoothly (spheres
+    on the default rig: median 1.8 % per degree, none 5 %); a flat face has one slope for all its blocks, and a
     face near the cut counts several times its footprint on one side of it (4.8 at 78 degrees) and none on
     the other. Where an object's area jumps like that, an estimate of its depth cannot be expected to land
     within a few per cent of the truth: a slope error of a degree moves the face across the cut.

@@ -15,7 +15,8 @@ mixed with the wall. The two errors cancel on average and scatter per object; ea
   continued from where the fit is sound (``rim_px + 1`` inside). At an occluding contour a smooth surface
   turns parallel to the line of sight; so where the fit's curvature there agrees (within
   ``curvature_ratio``) with that of the circle through the fit's depths at the start and ``secant_px``
-  further in that turns parallel to the line of sight at the outline, the profile is that circle;
+  further in that turns parallel to the line of sight at the outline (the fit's curvature taken at that
+  inner point), the profile is that circle;
   elsewhere (a box's edge: a face that ends, with no curvature) it is the line through the same two
   depths. Holes in the rim are filled the same way. The two depths, not the fit's slope at the start,
   fix the profile: beside the outline the matcher's depth is mixed with the wall behind, so the slope
@@ -35,10 +36,14 @@ measured points -> on this surface of the pixel-locking corrected depth
 seeds 100-129 50 -> 57 of 90 (the settings were chosen there), 130-199 102 -> 123 of 210, test seeds 0-9
 19 -> 24 of 30, held-out seeds 200-299 153 -> 186 of 300; the worst error on the test seeds 37 -> 11 %.
 With the rim's circle turned off (the tangent line everywhere) 46 of the 90, with the inside left
-unsmoothed 33 (both at ``sigma_px`` 3, which gave 55). Those figures are with the fit's slope at the
-start (``secant_px`` 0); the secant (6 px, chosen on seeds 100-199: 179 -> 195 of 300) gives test seeds
-0-9 24 -> 26 of 30, held-out 200-299 189 -> 192 of 300, the median error there 3.6 -> 3.4 % and objects
-more than 10 % off 91 -> 76 of 630 over all those seeds.
+unsmoothed 33 (both at ``sigma_px`` 3, which gave 55). Those figures are with the fit's slope and
+curvature at the start (``secant_px`` 0). The secant (6 px, chosen on seeds 100-199: 179 -> 195 of 300,
+the curvature still at the start) gave test seeds 0-9 24 -> 26 of 30 and held-out 200-299 189 -> 192;
+the curvature at the inner point then 195 -> 203 on 100-199, held-out 192 -> 210 (median 3.4 -> 2.9 %),
+test 26 -> 24; over all 630 objects of those seeds 413 -> 437 within 5 % (the start's slope and
+curvature: 392), more than 10 % off 91 -> 76 -> 65. The objects-check matcher (two-pass SGM) moves the
+same way on the held-out seeds (188 -> 203 of 300 for the inner curvature) and the other way on 0-9 and
+100-129 (24 -> 22, 64 -> 59).
 
 Example:
     >>> import numpy as np
@@ -81,10 +86,11 @@ class SurfaceConfig:
         curvature_ratio: the fit's curvature may differ by this factor from the circle's for the rim to be
             taken as an occluding contour (> 1): 1.5 gave 53, 2 gave 55, 3 gave 55 (at ``sigma_px`` 3).
         secant_px: the rim's profile passes through the fit's depths at its start and this far further in
-            along the normal, px (>= 0; 0: the fit's slope at the start sets it). On seeds 100-199: 0 px
+            along the normal, and the fit's curvature there decides circle or line, px (>= 0; 0: the fit's
+            slope and curvature at the start). On seeds 100-199, with the curvature still at the start: 0 px
             179, 3 px 189, 4 px 193, 6 px 195, 8 px 193, 10 px 189 objects of 300 within 5 %; with 6 px the
             other settings stay best on 100-129 (rim 3/4/5 px 49/58/50, sigma 2/2.5/3 px 56/58/57,
-            curvature ratio 1.5/2/3 54/58/53).
+            curvature ratio 1.5/2/3 54/58/53; with the inner curvature 1.5/2/3 gave 171/203/191 on 100-199).
     """
 
     rim_px: float = 4.0
@@ -168,37 +174,46 @@ def _complete_object(depth: np.ndarray, inside: np.ndarray, focal_px: float, con
     norm = np.hypot(gu, gv) + 1e-9
     rows, cols = np.nonzero(inside & (outline_px <= k))
     nu, nv = (gu / norm)[rows, cols].astype(np.float64), (gv / norm)[rows, cols].astype(np.float64)
-    # each rim pixel's profile starts where the fit is sound, rim_px + 1 in along its normal
+    # each rim pixel's profile starts where the fit is sound, rim_px + 1 in along its normal; the secant's
+    # inner point lies secant_px further in
     step = k + 1.0 - outline_px[rows, cols]
-    qu, qv = (cols + step * nu).astype(np.float32)[None], (rows + step * nv).astype(np.float32)[None]
 
-    def at(image: np.ndarray) -> np.ndarray:
-        return cv2.remap(image.astype(np.float32), qu, qv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                         borderValue=np.nan)[0].astype(np.float64)
+    def along(distance_px: np.ndarray):
+        """A sampler of images at ``distance_px`` along each rim pixel's inward normal (bilinear, NaN outside)."""
+        qu = (cols + distance_px * nu).astype(np.float32)[None]
+        qv = (rows + distance_px * nv).astype(np.float32)[None]
+        return lambda image: cv2.remap(image.astype(np.float32), qu, qv, cv2.INTER_LINEAR,
+                                       borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)[0].astype(np.float64)
 
+    def profile_curvature(at, pixel_mm):
+        """The fit's outward slope (depth grows toward the outline) and the metric curvature of its profile
+        along the normal, sampled by ``at``; ``pixel_mm``: the lateral size of a pixel there."""
+        slope = -(at(fit[(1, 0)]) * nu + at(fit[(0, 1)]) * nv) / pixel_mm
+        second = 2 * (at(fit[(2, 0)]) * nu ** 2 + at(fit[(1, 1)]) * nu * nv + at(fit[(0, 2)]) * nv ** 2) / pixel_mm ** 2
+        with np.errstate(invalid="ignore"):
+            return slope, second / (1 + slope ** 2) ** 1.5
+
+    at, at_inner = along(step), along(step + config.secant_px)
     z0 = at(fit[(0, 0)])
     pixel_mm = z0 / focal_px  # lateral size of a pixel at the profile's start
-    # outward slope (depth grows toward the outline) and second derivative along the normal, metric
-    slope = -(at(fit[(1, 0)]) * nu + at(fit[(0, 1)]) * nv) / pixel_mm
-    second = 2 * (at(fit[(2, 0)]) * nu ** 2 + at(fit[(1, 1)]) * nu * nv + at(fit[(0, 2)]) * nv ** 2) / pixel_mm ** 2
+    slope, curvature = profile_curvature(at, pixel_mm)
     start_px = at(outline_px)
     lateral_mm = (start_px - outline_px[rows, cols]) * pixel_mm  # from the start out to the pixel
     to_outline_mm = (start_px - 0.5) * pixel_mm  # the outline lies half a pixel past the last pixel's centre
-    # the fit's depth secant_px further in along the normal, for the secant's profiles
-    inner_u = (cols + (step + config.secant_px) * nu).astype(np.float32)[None]
-    inner_v = (rows + (step + config.secant_px) * nv).astype(np.float32)[None]
-    rise_mm = z0 - cv2.remap(fit[(0, 0)].astype(np.float32), inner_u, inner_v, cv2.INTER_LINEAR,
-                             borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)[0].astype(np.float64)
+    z_inner = at_inner(fit[(0, 0)])
+    rise_mm = z0 - z_inner
+    # the curvature the secant's circle is checked against is the fit's at the inner point, farther from
+    # the wall the matcher mixes in near the outline (a circle's curvature is the same all along it)
+    _, inner_curvature = profile_curvature(at_inner, z_inner / focal_px)
     with np.errstate(invalid="ignore", divide="ignore"):
-        curvature = second / (1 + slope ** 2) ** 1.5
         # where the inner depth is missing (a narrow object), the fit's own slope at the start: the circle
         # through the start with that slope that turns parallel to the line of sight at the outline
         sin_start = np.sin(np.arctan(np.maximum(slope, 0.0)))
         radius_mm = to_outline_mm / np.maximum(1 - sin_start, 1e-6)
         sin_at = np.clip(sin_start + lateral_mm / radius_mm, -1.0, 1.0)
         circle = z0 + radius_mm * (np.sqrt(1 - sin_start ** 2) - np.sqrt(1 - sin_at ** 2))
-        contour = (slope > 0) & (curvature * radius_mm > 1 / config.curvature_ratio) & (
-            curvature * radius_mm < config.curvature_ratio)
+        agree = curvature * radius_mm
+        contour = (slope > 0) & (agree > 1 / config.curvature_ratio) & (agree < config.curvature_ratio)
         tangent = z0 + slope * lateral_mm
         # elsewhere the secant's: the circle through both depths that turns parallel to the line of sight at
         # the outline, x (mm in from the outline) -> z_c - sqrt(2 R x - x^2); its depth s below z_c at the
@@ -209,7 +224,7 @@ def _complete_object(depth: np.ndarray, inside: np.ndarray, focal_px: float, con
         secant_radius_mm = (below ** 2 + near_mm ** 2) / (2 * near_mm)
         x_mm = (outline_px[rows, cols] - 0.5) * pixel_mm
         secant_circle = z0 + below - np.sqrt(np.maximum(x_mm * (2 * secant_radius_mm - x_mm), 0.0))
-        agree = curvature * secant_radius_mm
+        agree = inner_curvature * secant_radius_mm
         secant_contour = (rise_mm > 0) & (agree > 1 / config.curvature_ratio) & (agree < config.curvature_ratio)
         secant_tangent = z0 + rise_mm / (far_mm - near_mm) * lateral_mm
     secant = np.isfinite(rise_mm) & (config.secant_px > 0)

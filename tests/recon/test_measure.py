@@ -270,10 +270,12 @@ def test_rendered_objects_depth_distance_area_volume():
     # 4.3 %, 19/30, volume 2.0 %, 20/30, worst 17 %). With the pixel-locking correction and the area
     # triangulated on the smoothed, rim-completed surface (recon.surface), seeds 0 and 1: area median
     # 2.3 %, worst 10.4 % (the cylinder of seed 1); volume 1.6 %, worst 9.4 %. With the rim's profile through
-    # a secant (SurfaceConfig.secant_px 6): area 1.9 %, worst 6.2 %. The bounds are those figures with margin,
-    # so a regression shows (the area's fail on the measured points: 6.9 %, 26.8 %; without the secant 10.4 %).
+    # a secant (SurfaceConfig.secant_px 6): area 1.9 %, worst 6.2 %; with the curvature test at the secant's
+    # inner point (better on 600 held-out and development objects, worse on these two seeds): 3.5 %, worst
+    # 7.1 %. The bounds are those figures with margin, so a regression shows (the area's fail on the measured
+    # points: 6.9 %, 26.8 %; without the secant 10.4 %).
     assert np.median(pinhole["volume"]) <= 0.04 and pinhole["volume"].max() <= 0.12, pinhole["volume"]
-    assert np.median(pinhole["area"]) <= 0.03 and pinhole["area"].max() <= 0.095, pinhole["area"]
+    assert np.median(pinhole["area"]) <= 0.04 and pinhole["area"].max() <= 0.095, pinhole["area"]
     # the paper's formula, side by side (seeds 0-9: depth 29-64 % too near, median 55 %): no reading of
     # its d (any constant unit) and its Z origin fits, because its d -> 0 intercept k (k + 2F) / (k + F)
     # = 265 mm (camera to its own paraxial virtual image) does not depend on d's unit, while the
@@ -291,13 +293,14 @@ def test_rendered_objects_depth_distance_area_volume():
     # median 7.4 %, worst 31 %. With GrabCut refining the labels, seeds 0-9: volume 1.6 %, 30/30, worst
     # 4.9 %, area 3.5 %, 19/30; seeds 0 and 1: distance worst 0.4 %, volume 1.3 %, worst 4.5 %, area 7.3 %,
     # worst 29.9 %. With the surface (recon.surface): seeds 0 and 1 area 2.9 %, worst 10.0 %, volume 1.4 %,
-    # worst 4.5 %, distance worst 0.4 %; with its rim through a secant, area 1.9 %, worst 7.3 %.
+    # worst 4.5 %, distance worst 0.4 %; with its rim through a secant, area 1.9 %, worst 7.3 % (3.0 %, 7.0 %
+    # with the curvature test at the secant's inner point).
     traced = {q: np.abs([r.errors["traced"][q] for r in rows]) for q in ("distance", "area", "volume")}
     traced["depth"] = np.abs([r.depth["traced"] for r in rows])
     assert traced["depth"].max() <= 0.005, traced["depth"]
     assert traced["distance"].max() <= 0.01, traced["distance"]
     assert np.median(traced["volume"]) <= 0.03 and traced["volume"].max() <= 0.05, traced["volume"]
-    assert np.median(traced["area"]) <= 0.03 and traced["area"].max() <= 0.095, traced["area"]
+    assert np.median(traced["area"]) <= 0.04 and traced["area"].max() <= 0.095, traced["area"]
 
 
 def test_the_main_jobs_range_reaches_the_nearest_acceptance_objects():

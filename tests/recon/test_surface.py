@@ -54,7 +54,7 @@ def _flattened_sphere(noise_seed):
 
 def test_a_spheres_flattened_rim_is_continued_to_its_occluding_contour():
     # the flattened rim makes the area 15 % short; on the surface the rim turns to the line of sight at
-    # the outline (observed -1.2 %; from the noise-free depth -1.6 %)
+    # the outline (observed -1.7 %; from the noise-free depth -1.6 %)
     true, flat, labels = _flattened_sphere(0)
     rim = (labels > 0) & (_outline_px(labels) <= 3)
     truth_area = _area(true, labels)
@@ -64,7 +64,7 @@ def test_a_spheres_flattened_rim_is_continued_to_its_occluding_contour():
     assert flat_error < -0.12, flat_error
     assert abs(error) < 0.03 and abs(error) < 0.5 * abs(flat_error), (flat_error, error)
     rim_error = np.abs(surface - true)[rim].mean()
-    assert rim_error < 0.25 * np.abs(flat - true)[rim].mean(), rim_error  # observed 1.2 mm against 6.8 mm
+    assert rim_error < 0.25 * np.abs(flat - true)[rim].mean(), rim_error  # observed 0.95 mm against 6.8 mm
     # from the noise-free depth the completed rim is as close
     exact = object_surface(true.astype(np.float32), labels, (F_PX, F_PX))
     assert abs(_area(exact, labels) / truth_area - 1) < 0.03
@@ -74,7 +74,7 @@ def test_a_spheres_flattened_rim_is_continued_to_its_occluding_contour():
 def test_the_rims_circle_through_a_secant_beats_the_fits_slope_at_one_point(noise_seed):
     # the circle through the fit's depths at the profile's start and secant_px further in, against the one
     # through the start with the fit's slope there (secant_px=0): over noise seeds 0-4 the area error
-    # 3.7-7.7 % -> 1.0-3.9 %, the rim's mean error 1.6-2.5 -> 1.0-1.7 mm
+    # 3.7-7.7 % -> 1.3-1.8 %, the rim's mean error 1.6-2.5 -> 0.9-1.0 mm
     true, flat, labels = _flattened_sphere(noise_seed)
     rim = (labels > 0) & (_outline_px(labels) <= 3)
     truth_area = _area(true, labels)
@@ -83,7 +83,7 @@ def test_the_rims_circle_through_a_secant_beats_the_fits_slope_at_one_point(nois
         surface = object_surface(flat.astype(np.float32), labels, (F_PX, F_PX), SurfaceConfig(secant_px=secant_px))
         errors[secant_px] = (abs(_area(surface, labels) / truth_area - 1), np.abs(surface - true)[rim].mean())
     (slope_area, slope_rim), (secant_area, secant_rim) = errors[0.0], errors[6.0]
-    assert secant_area < 0.05 and secant_area < 0.75 * slope_area, errors
+    assert secant_area < 0.03 and secant_area < 0.75 * slope_area, errors
     assert secant_rim < 0.8 * slope_rim, errors
 
 

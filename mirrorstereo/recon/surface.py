@@ -199,12 +199,19 @@ def _complete_object(depth: np.ndarray, inside: np.ndarray, focal_px: float, con
     slope, curvature = profile_curvature(at, pixel_mm)
     start_px = at(outline_px)
     lateral_mm = (start_px - outline_px[rows, cols]) * pixel_mm  # from the start out to the pixel
-    to_outline_mm = (start_px - 0.5) * pixel_mm  # the outline lies half a pixel past the last pixel's centre
+    past_px = 0.5  # the outline lies half a pixel past the last pixel's centre
+    to_outline_mm = (start_px - past_px) * pixel_mm
     z_inner = at_inner(fit[(0, 0)])
     rise_mm = z0 - z_inner
     # the curvature the secant's circle is checked against is the fit's at the inner point, farther from
     # the wall the matcher mixes in near the outline (a circle's curvature is the same all along it)
     _, inner_curvature = profile_curvature(at_inner, z_inner / focal_px)
+
+    def agrees(curvature_per_mm: np.ndarray, radius_mm: np.ndarray) -> np.ndarray:
+        """The fit's curvature is the circle's within ``curvature_ratio``: an occluding contour."""
+        ratio = curvature_per_mm * radius_mm
+        return (ratio > 1 / config.curvature_ratio) & (ratio < config.curvature_ratio)
+
     with np.errstate(invalid="ignore", divide="ignore"):
         # where the inner depth is missing (a narrow object), the fit's own slope at the start: the circle
         # through the start with that slope that turns parallel to the line of sight at the outline
@@ -212,8 +219,7 @@ def _complete_object(depth: np.ndarray, inside: np.ndarray, focal_px: float, con
         radius_mm = to_outline_mm / np.maximum(1 - sin_start, 1e-6)
         sin_at = np.clip(sin_start + lateral_mm / radius_mm, -1.0, 1.0)
         circle = z0 + radius_mm * (np.sqrt(1 - sin_start ** 2) - np.sqrt(1 - sin_at ** 2))
-        agree = curvature * radius_mm
-        contour = (slope > 0) & (agree > 1 / config.curvature_ratio) & (agree < config.curvature_ratio)
+        contour = (slope > 0) & agrees(curvature, radius_mm)
         tangent = z0 + slope * lateral_mm
         # elsewhere the secant's: the circle through both depths that turns parallel to the line of sight at
         # the outline, x (mm in from the outline) -> z_c - sqrt(2 R x - x^2); its depth s below z_c at the
@@ -222,10 +228,9 @@ def _complete_object(depth: np.ndarray, inside: np.ndarray, focal_px: float, con
         ratio = (far_mm - near_mm) / near_mm
         below = (rise_mm + np.sqrt(rise_mm ** 2 + ratio * ((far_mm - near_mm) * far_mm + rise_mm ** 2))) / ratio
         secant_radius_mm = (below ** 2 + near_mm ** 2) / (2 * near_mm)
-        x_mm = (outline_px[rows, cols] - 0.5) * pixel_mm
+        x_mm = (outline_px[rows, cols] - past_px) * pixel_mm
         secant_circle = z0 + below - np.sqrt(np.maximum(x_mm * (2 * secant_radius_mm - x_mm), 0.0))
-        agree = inner_curvature * secant_radius_mm
-        secant_contour = (rise_mm > 0) & (agree > 1 / config.curvature_ratio) & (agree < config.curvature_ratio)
+        secant_contour = (rise_mm > 0) & agrees(inner_curvature, secant_radius_mm)
         secant_tangent = z0 + rise_mm / (far_mm - near_mm) * lateral_mm
     secant = np.isfinite(rise_mm) & (config.secant_px > 0)
     circle, tangent = np.where(secant, secant_circle, circle), np.where(secant, secant_tangent, tangent)

@@ -378,6 +378,8 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
         check_writable(args.json)
     if args.pictures:
         check_writable(args.pictures, folder=True)
+    if args.arrays:
+        check_writable(args.arrays, folder=True)
     # a bad scene or range fails now, not after the calibration
     scenes = [load_scene(resolve_config(args.scene, "scene"))] if args.scene else args.seeds
     _check_depth_range(args.board_depth, "--board-depth")
@@ -400,7 +402,7 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     rows = []
     for scene in tqdm(scenes, desc="scenes", unit="scene", disable=args.no_progress):
         rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher,
-                                    depth_models=(args.depth_model,), pictures=args.pictures)
+                                    depth_models=(args.depth_model,), pictures=args.pictures, arrays=args.arrays)
     print(f"{len(rows)} objects in {len(scenes)} scenes, matcher {name} (0..{matcher.max_disparity_px} px), "
           f"depth model {args.depth_model}: median |error|, objects within 5 %, worst")
     print(budget_table(rows))
@@ -420,6 +422,9 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
         print(f"pictures of the objects more than 5 % off (green: label and truth, red: label only, blue: truth "
               f"only, yellow tint: matcher holes; the view; then each pixel block's area over its footprint, truth "
               f"and estimate, 0 to 4, red where a block counts none): {args.pictures}")
+    if args.arrays:
+        print(f"each scene's estimate and truth: {args.arrays}/seed<N>.npz (mirrorstereo.eval.objects.replay_areas "
+              f"measures their areas again)")
     if args.json:
         atomic_write_text(args.json, json.dumps(rows_to_json(rows), indent=1))
 
@@ -605,6 +610,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write a picture of each object whose area or volume is more than 5 %% off: its label "
                         "against the truth, and its pixel blocks' areas in the truth and the estimate "
                         "(seed<N>-<kind>.png)")
+    p.add_argument("--arrays", default=None, metavar="DIR",
+                   help="save each scene's estimate and truth as seed<N>.npz there, to measure the areas again on "
+                        "other surfaces offline (mirrorstereo.eval.objects.replay_areas)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_objects_check)
 

@@ -224,6 +224,35 @@ def test_disparity_command_on_a_generated_pair(tmp_path, capsys):
     assert code == 2 and "does not match" in _one_error_line(err)
 
 
+def _replayed_areas_are_the_checks(folder, rows):
+    """The saved arrays give the check's own areas again offline, and another surface's."""
+    import functools
+
+    from mirrorstereo.check import InputError
+    from mirrorstereo.eval.objects import replay_areas
+    from mirrorstereo.recon import MeasureConfig, SurfaceConfig, object_surface
+
+    assert [p.name for p in folder.iterdir()] == ["seed1.npz"]
+    replayed = replay_areas(folder)
+    assert [(r.seed, r.kind) for r in replayed] == [(1, row["kind"]) for row in rows]
+    assert [r.error for r in replayed] == pytest.approx([row["budget"]["measured"]["area"] for row in rows], abs=1e-9)
+    # another surface: the secant off changes every area; the measured points themselves, as with no surface
+    flat = replay_areas(folder, functools.partial(object_surface, config=SurfaceConfig(secant_px=0)))
+    assert all(abs(a.error - b.error) > 1e-4 for a, b in zip(flat, replayed))
+    raw = replay_areas(folder, lambda depth, labels, focal: depth)
+    assert [r.error for r in raw] == [r.error for r in replay_areas(folder, measure=MeasureConfig(surface=None))]
+    with pytest.raises(InputError, match="cut at 80 degrees, not 70"):
+        replay_areas(folder, measure=MeasureConfig(max_slope_deg=70.0))
+    with pytest.raises(InputError, match="no seed<N>.npz arrays"):
+        replay_areas(folder / "none")
+    np.savez(folder / "seed2.npz", labels=np.zeros((2, 2)))
+    with pytest.raises(InputError, match=r"seed2.npz: not saved by objects-check --arrays \(no object_depth_mm,"):
+        replay_areas(folder)
+    (folder / "seed2.npz").write_bytes(b"not an archive")
+    with pytest.raises(InputError, match="seed2.npz: not a readable .npz file"):
+        replay_areas(folder)
+
+
 def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsys, monkeypatch):
     import json
 
@@ -234,7 +263,7 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     monkeypatch.setattr("mirrorstereo.calib.simulated.simulated_calibration",
                         lambda rig, **_: SimulatedCalibration(calib, pose, tmp_path / "unused.yaml"))
     code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--json", tmp_path / "o.json",
-                         "--pictures", tmp_path / "pictures")
+                         "--pictures", tmp_path / "pictures", "--arrays", tmp_path / "arrays")
     assert code == 0, err
     assert "3 objects in 1 scenes" in out and out.count("| all_true |") == 3
     assert "by the true surface's slope" in out and all(f"| {band} |" in out for band in ("0-40", "70-90", "cut"))
@@ -258,6 +287,7 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     assert off and {p.name for p in (tmp_path / "pictures").iterdir()} == off
     picture = read_image(tmp_path / "pictures" / sorted(off)[0])
     assert picture.ndim == 3 and picture.shape[1] > picture.shape[0] / 2
+    _replayed_areas_are_the_checks(tmp_path / "arrays", rows)
     # the main job's matcher: the shipped bundle's settings and range; a half-resolution bundle is refused
     from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
 

@@ -31,6 +31,13 @@ the 70-90 degree band alone would put every sphere outside 5 %
 (0 of 40, all objects 37 of 120), while made exact it leaves 27 of 120 inside, fewer than the 68 with
 every band in error: the faces' excess and the steep rims' deficit cancel.
 
+**Offline area experiments**: ``objects-check --arrays DIR`` (``scene_object_errors(arrays=DIR)``) saves each
+scene's estimate and truth as ``seed<N>.npz`` (:data:`ARRAY_FIELDS`, about 2.5 MB a scene), and
+:func:`replay_areas` measures every saved object's area again with another surface
+(:func:`~mirrorstereo.recon.object_surface` settings, or any function of the depth and labels) without
+rendering or matching again: a surface variant over 300 objects in about 45 s, against about six
+minutes for the check itself.
+
 ``mirrorstereo objects-check --seeds 100-129`` prints the tables; the regression test of
 ``tests/recon/test_measure.py`` runs the same code on seeds 0 and 1.
 """
@@ -41,14 +48,17 @@ import math
 import os
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Callable
 
 import cv2
 import numpy as np
 
+from mirrorstereo.check import InputError
 from mirrorstereo.io import write_image
+from mirrorstereo.io.atomic import atomic_path
 from mirrorstereo.match import MatcherConfig, SgmConfig
-from mirrorstereo.recon import (MeasureConfig, max_disparity_px, measure_objects, points_from_depth, reconstruct_frame,
-                               triangle_areas)
+from mirrorstereo.recon import (MeasureConfig, max_disparity_px, measure_objects, object_surface, points_from_depth,
+                               points_from_pinhole, reconstruct_frame, triangle_areas)
 from mirrorstereo.recon.measure import area_points, block_areas
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
@@ -65,6 +75,13 @@ VARIANTS = ("measured", "true_depth", "true_labels", "true_wall", "all_true")
 SLOPE_BINS_DEG = (0.0, 40.0, 60.0, 70.0, 90.0)  # bands of the true surface's slope; then "cut"
 TRUTH_CUTS_DEG = tuple(float(c) for c in range(75, 86))  # the true area measured again with these cuts, deg
 JUMP_EDGES = (0.02, 0.05)  # bands of its largest jump between them that the conditioning table counts in
+# what objects-check --arrays saves of each scene: the estimate's object depth, labels, rectified left view
+# and fitted background; the truth's depth, object ids (-1 without data) and wall; the rectified view's
+# (fx, fy, cx, cy) in px and the cut the truth was measured with; per true object found or not, in the
+# scene's order, its id, the label assigned to it (0: not found), its kind and its true area
+ARRAY_FIELDS = ("object_depth_mm", "labels", "left_bgr", "background_depth_mm", "true_depth_mm", "true_ids",
+                "wall_depth_mm", "intrinsics_px", "max_slope_deg", "truth_ids", "assignment", "kinds",
+                "true_area_mm2")
 
 
 def slope_bands() -> tuple[str, ...]:
@@ -279,7 +296,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                         depth_models: tuple[str, ...] = ("pinhole",), measure: MeasureConfig = MeasureConfig(),
                         segmentation: WatershedConfig | None = None,
                         kinds: tuple[str, ...] = KINDS, pictures: str | os.PathLike | None = None,
-                        within: float = 0.05) -> list[ObjectErrors]:
+                        within: float = 0.05, arrays: str | os.PathLike | None = None) -> list[ObjectErrors]:
     """Render a scene, reconstruct it, and compare every true object that the watershed found.
 
     Args:
@@ -293,6 +310,8 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         segmentation: watershed settings; None: the defaults for ``matcher``.
         pictures: a folder: each object whose area or volume (first depth model) is more than ``within``
             off gets ``seed<seed>-<kind>.png`` there (:func:`object_picture`).
+        arrays: a folder: the scene's estimate (first depth model) and truth go to ``seed<seed>.npz`` there
+            (:data:`ARRAY_FIELDS`), for :func:`replay_areas`.
 
     Returns:
         One :class:`ObjectErrors` per true object, in the scene's object order.
@@ -335,6 +354,18 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                               true_labels, focal, measure, {tid: t.area_mm2 for tid, t in true.items()})
     jump = area_truth_jump(truth.points_mm, true_labels, focal, measure)
     score = match_objects(first.labels, ids)
+    if arrays is not None:
+        Path(arrays).mkdir(parents=True, exist_ok=True)
+        with atomic_path(Path(arrays) / f"seed{seed}.npz") as tmp, open(tmp, "wb") as handle:
+            # a file object: numpy would add ".npz" to the temporary name
+            np.savez_compressed(
+                handle, object_depth_mm=first.object_depth_mm, labels=first.labels, left_bgr=first.left_bgr,
+                background_depth_mm=first.background_depth_mm, true_depth_mm=truth.depth_mm, true_ids=ids,
+                wall_depth_mm=wall, intrinsics_px=np.array([P[0, 0], P[1, 1], P[0, 2], P[1, 2]], np.float64),
+                max_slope_deg=float(measure.max_slope_deg), truth_ids=np.array(score.truth_ids, np.int64),
+                assignment=np.array(score.assignment, np.int64),
+                kinds=np.array([scene.objects[t].kind for t in score.truth_ids], str),
+                true_area_mm2=np.array([true[t].area_mm2 for t in score.truth_ids], np.float64))
     pictured_blocks = None
     out = []
     missed = dict.fromkeys(QUANTITIES, np.nan)  # an object the watershed did not find has no measurement
@@ -366,6 +397,90 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
             write_image(Path(pictures) / f"seed{seed}-{out[-1].kind}.png",
                         object_picture(first.left_bgr, (first.labels == pid) & (pid > 0), ids == tid, holes,
                                        block_areas_mm2=blocks))
+    return out
+
+
+@dataclass(frozen=True)
+class AreaReplay:
+    """One saved object's area, measured again by :func:`replay_areas`.
+
+    Attributes:
+        seed: its scene's seed; kind: sphere, box or cylinder.
+        true_area_mm2: the truth's area as saved, mm^2.
+        area_mm2: the estimate's area on the replayed surface, mm^2 (NaN: the watershed did not find it).
+
+    Example:
+        >>> round(AreaReplay(0, "sphere", 1000.0, 1040.0).error, 6)
+        0.04
+    """
+
+    seed: int
+    kind: str
+    true_area_mm2: float
+    area_mm2: float
+
+    @property
+    def error(self) -> float:
+        """The relative area error, estimate / truth - 1 (NaN: not found)."""
+        return self.area_mm2 / self.true_area_mm2 - 1
+
+
+SurfaceFunction = Callable[[np.ndarray, np.ndarray, tuple[float, float]], np.ndarray]
+
+
+def _load_arrays(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [name for name in ARRAY_FIELDS if name not in data.files]
+            if missing:
+                raise InputError(f"{path}: not saved by objects-check --arrays (no {', '.join(missing)})")
+            return {name: data[name] for name in ARRAY_FIELDS}
+    except (OSError, ValueError, EOFError) as err:
+        raise InputError(f"{path}: not a readable .npz file ({err.__class__.__name__})") from None
+
+
+def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = None,
+                 measure: MeasureConfig = MeasureConfig()) -> list[AreaReplay]:
+    """Measure the area of every object that ``objects-check --arrays`` saved again, on another surface.
+
+    With the defaults the areas are the check's own (its ``measured`` row, first depth model).
+
+    Args:
+        folder: holds the ``seed<N>.npz`` files of :func:`scene_object_errors` (``arrays``).
+        surface: ``(depth_mm (H, W), labels (H, W), (fx, fy) px) -> (H, W) depth mm`` the area is triangulated
+            on (e.g. :func:`~mirrorstereo.recon.object_surface` with other settings, through
+            ``functools.partial``); None: ``measure.surface``'s (the measured points where that is None).
+        measure: the measurement settings; its ``max_slope_deg`` must be the one the truth was saved with.
+
+    Returns:
+        One :class:`AreaReplay` per saved true object, by seed and then in each scene's object order.
+
+    Raises:
+        InputError: the folder holds no arrays, a file is not readable or not complete, or the cut differs.
+    """
+    paths = sorted(Path(folder).glob("seed*.npz"), key=lambda p: (len(p.stem), p.stem))
+    if not paths:
+        raise InputError(f"{folder}: no seed<N>.npz arrays there (mirrorstereo objects-check --arrays writes them)")
+    out = []
+    for path in paths:
+        data = _load_arrays(path)
+        if float(data["max_slope_deg"]) != measure.max_slope_deg:
+            raise InputError(f"{path}: its truth was measured with the depth-jump cut at "
+                             f"{float(data['max_slope_deg']):g} degrees, not {measure.max_slope_deg:g}")
+        depth, labels, intrinsics = data["object_depth_mm"], data["labels"], tuple(data["intrinsics_px"])
+        focal = (intrinsics[0], intrinsics[1])
+        if surface is not None:
+            surface_depth = surface(depth, labels, focal)
+        elif measure.surface is not None:
+            surface_depth = object_surface(depth, labels, focal, measure.surface)
+        else:
+            surface_depth = depth
+        found = {m.label: m.area_mm2 for m in measure_objects(points_from_pinhole(depth, intrinsics), labels, focal,
+                                                              None, measure,
+                                                              points_from_pinhole(surface_depth, intrinsics))}
+        seed = int(path.stem[len("seed"):])
+        out += [AreaReplay(seed, str(kind), float(true), found.get(int(label), math.nan))
+                for label, kind, true in zip(data["assignment"], data["kinds"], data["true_area_mm2"])]
     return out
 
 

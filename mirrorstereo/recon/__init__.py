@@ -11,6 +11,7 @@ from mirrorstereo.recon.cloud import (
     mirror_focal_mm,
     point_cloud,
     points_from_depth,
+    points_from_pinhole,
     sensor_pitch_mm,
 )
 from mirrorstereo.recon.measure import (MeasureConfig, ObjectMeasurement, ObjectReconstruction, measure_objects,
@@ -35,6 +36,7 @@ __all__ = [
     "object_surface",
     "point_cloud",
     "points_from_depth",
+    "points_from_pinhole",
     "reconstruct_frame",
     "reconstruct_objects",
     "sensor_pitch_mm",

@@ -152,9 +152,24 @@ def points_from_depth(depth_mm: np.ndarray, calib: RigCalibration) -> np.ndarray
         depth_mm: (H, W) float Z, mm, NaN where unknown.
         calib: gives fx, fy, cx, cy of the rectified left view (``left.P_rect``).
     """
-    check_shape(depth_mm, ("H", "W"), "depth_mm")
     P = calib.left.P_rect
-    fx, fy, cx, cy = P[0, 0], P[1, 1], P[0, 2], P[1, 2]
+    return points_from_pinhole(depth_mm, (P[0, 0], P[1, 1], P[0, 2], P[1, 2]))
+
+
+def points_from_pinhole(depth_mm: np.ndarray, intrinsics_px: tuple[float, float, float, float]) -> np.ndarray:
+    """(H, W, 3) float32 points (X, Y, Z) of a depth map through a pinhole view, mm; NaN where Z is.
+
+    Args:
+        depth_mm: (H, W) float Z, mm, NaN where unknown.
+        intrinsics_px: (fx, fy, cx, cy) of the view, px.
+
+    Example:
+        >>> depth = np.array([[np.nan, 1000.0]], np.float32)      # one row: no depth, then 1 m
+        >>> points_from_pinhole(depth, (500.0, 500.0, 0.0, 0.0))[0, 1].tolist()
+        [2.0, 0.0, 1000.0]
+    """
+    check_shape(depth_mm, ("H", "W"), "depth_mm")
+    fx, fy, cx, cy = (float(x) for x in intrinsics_px)
     height, width = depth_mm.shape
     u = (np.arange(width, dtype=np.float64) - cx) / fx
     v = (np.arange(height, dtype=np.float64) - cy) / fy

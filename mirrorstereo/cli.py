@@ -36,7 +36,7 @@ def _load_rig(name: str):
 
 
 def cmd_render(args: argparse.Namespace) -> None:
-    from mirrorstereo.io import atomic_path, write_image
+    from mirrorstereo.io import write_image, write_npz
     from mirrorstereo.sim.render import RenderOptions, render
     from mirrorstereo.sim.scene import load_scene
 
@@ -48,10 +48,8 @@ def cmd_render(args: argparse.Namespace) -> None:
     frame = render(rig, scene, RenderOptions(supersample=args.supersample, noise_sigma=args.noise, seed=args.seed))
     out = Path(args.out)
     write_image(out / "frame.png", frame.image)
-    with atomic_path(out / "truth.npz") as tmp:
-        with open(tmp, "wb") as handle:
-            np.savez_compressed(handle, points_mm=frame.points_mm.astype(np.float32), object_id=frame.object_id,
-                                mirror_id=frame.mirror_id)
+    write_npz(out / "truth.npz", {"points_mm": frame.points_mm.astype(np.float32), "object_id": frame.object_id,
+                                  "mirror_id": frame.mirror_id}, compressed=True)
     print(f"wrote {out / 'frame.png'} and {out / 'truth.npz'}")
 
 

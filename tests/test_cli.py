@@ -251,6 +251,9 @@ def _replayed_areas_are_the_checks(folder, rows):
     (folder / "seed2.npz").write_bytes(b"not an archive")
     with pytest.raises(InputError, match="seed2.npz: not a readable .npz file"):
         replay_areas(folder)
+    (folder / "seed2.npz").write_bytes((folder / "seed1.npz").read_bytes()[:5000])  # cut short
+    with pytest.raises(InputError, match="seed2.npz: not a readable .npz file"):
+        replay_areas(folder)
 
 
 def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsys, monkeypatch):

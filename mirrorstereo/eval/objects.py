@@ -54,8 +54,7 @@ import cv2
 import numpy as np
 
 from mirrorstereo.check import InputError
-from mirrorstereo.io import write_image
-from mirrorstereo.io.atomic import atomic_path
+from mirrorstereo.io import read_npz, write_image, write_npz
 from mirrorstereo.match import MatcherConfig, SgmConfig
 from mirrorstereo.recon import (MeasureConfig, max_disparity_px, measure_objects, object_surface, points_from_depth,
                                points_from_pinhole, reconstruct_frame, triangle_areas)
@@ -356,16 +355,14 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     score = match_objects(first.labels, ids)
     if arrays is not None:
         Path(arrays).mkdir(parents=True, exist_ok=True)
-        with atomic_path(Path(arrays) / f"seed{seed}.npz") as tmp, open(tmp, "wb") as handle:
-            # a file object: numpy would add ".npz" to the temporary name
-            np.savez_compressed(
-                handle, object_depth_mm=first.object_depth_mm, labels=first.labels, left_bgr=first.left_bgr,
-                background_depth_mm=first.background_depth_mm, true_depth_mm=truth.depth_mm, true_ids=ids,
-                wall_depth_mm=wall, intrinsics_px=np.array([P[0, 0], P[1, 1], P[0, 2], P[1, 2]], np.float64),
-                max_slope_deg=float(measure.max_slope_deg), truth_ids=np.array(score.truth_ids, np.int64),
-                assignment=np.array(score.assignment, np.int64),
-                kinds=np.array([scene.objects[t].kind for t in score.truth_ids], str),
-                true_area_mm2=np.array([true[t].area_mm2 for t in score.truth_ids], np.float64))
+        write_npz(Path(arrays) / f"seed{seed}.npz", dict(
+            object_depth_mm=first.object_depth_mm, labels=first.labels, left_bgr=first.left_bgr,
+            background_depth_mm=first.background_depth_mm, true_depth_mm=truth.depth_mm, true_ids=ids,
+            wall_depth_mm=wall, intrinsics_px=np.array([P[0, 0], P[1, 1], P[0, 2], P[1, 2]], np.float64),
+            max_slope_deg=np.asarray(float(measure.max_slope_deg)), truth_ids=np.array(score.truth_ids, np.int64),
+            assignment=np.array(score.assignment, np.int64),
+            kinds=np.array([scene.objects[t].kind for t in score.truth_ids], str),
+            true_area_mm2=np.array([true[t].area_mm2 for t in score.truth_ids], np.float64)), compressed=True)
     pictured_blocks = None
     out = []
     missed = dict.fromkeys(QUANTITIES, np.nan)  # an object the watershed did not find has no measurement
@@ -429,14 +426,11 @@ SurfaceFunction = Callable[[np.ndarray, np.ndarray, tuple[float, float]], np.nda
 
 
 def _load_arrays(path: Path) -> dict[str, np.ndarray]:
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            missing = [name for name in ARRAY_FIELDS if name not in data.files]
-            if missing:
-                raise InputError(f"{path}: not saved by objects-check --arrays (no {', '.join(missing)})")
-            return {name: data[name] for name in ARRAY_FIELDS}
-    except (OSError, ValueError, EOFError) as err:
-        raise InputError(f"{path}: not a readable .npz file ({err.__class__.__name__})") from None
+    data = read_npz(path)
+    missing = [name for name in ARRAY_FIELDS if name not in data]
+    if missing:
+        raise InputError(f"{path}: not saved by objects-check --arrays (no {', '.join(missing)})")
+    return data
 
 
 def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = None,

@@ -1,4 +1,4 @@
-"""Disparity and point-cloud files: PFM (Middlebury), 16-bit PNG (KITTI-style) and binary PLY.
+"""Disparity and point-cloud files: PFM (Middlebury), 16-bit PNG (KITTI-style) and binary PLY; numpy archives.
 
 * **PFM**: single channel ``Pf``, float32, a negative scale for little-endian data, rows stored from the
   bottom of the image to the top; +inf marks pixels without a value (Middlebury's convention). The
@@ -7,6 +7,7 @@
   resolution of 1/256 px.
 * **PLY**: ``binary_little_endian 1.0``, one ``vertex`` element with ``float x, y, z`` (mm) and
   optionally ``uchar red, green, blue``.
+* **NPZ**: named arrays (``numpy.savez``), read without pickles.
 
 Writers write atomically (:func:`mirrorstereo.io.atomic.atomic_path`); readers raise
 :class:`~mirrorstereo.check.InputError` naming the file and the problem.
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import os
 import re
+import zipfile
 from pathlib import Path
 
 import cv2
@@ -57,6 +59,37 @@ def _read_bytes(path: Path) -> bytes:
     if not data:
         raise InputError(f"{path}: empty file")
     return data
+
+
+def write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], compressed: bool = False) -> None:
+    """Write named arrays to an ``.npz`` file atomically (``compressed``: deflated, ``numpy.savez_compressed``).
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "a.npz"
+        >>> write_npz(path, {"depth_mm": np.array([1.5, 2.0])}, compressed=True)
+        >>> read_npz(path)["depth_mm"].tolist()
+        [1.5, 2.0]
+    """
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        # a file object, so that numpy does not append ".npz" to the temporary name
+        (np.savez_compressed if compressed else np.savez)(handle, **arrays)
+
+
+def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` file, by name (no pickled objects).
+
+    Raises:
+        InputError: naming the file, if it is missing or not a readable archive.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: file not found")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise InputError(f"{path}: not a readable .npz file ({err.__class__.__name__})") from None
 
 
 def write_pfm(path: str | os.PathLike, disparity_px: np.ndarray) -> None:

@@ -19,14 +19,13 @@ Example:
 from __future__ import annotations
 
 import os
-import zipfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
-from mirrorstereo.io.atomic import atomic_path
+from mirrorstereo.io.formats import read_npz, write_npz
 
 FORMAT_KEY = "mirrorstereo_remap"
 FORMAT_VERSION = 1
@@ -94,10 +93,8 @@ class RemapRectifier:
     def save(self, path: str | os.PathLike) -> None:
         """Write the maps and the frame size to an ``.npz`` file, atomically."""
         arrays = dict(zip(_MAP_KEYS, (*self.left, *self.right)))
-        with atomic_path(path) as tmp, open(tmp, "wb") as f:
-            # a file object, so that numpy does not append ".npz" to the temporary name
-            np.savez(f, **arrays, frame_size=np.asarray(self.frame_size, np.int64),
-                     **{FORMAT_KEY: np.asarray(FORMAT_VERSION)})
+        write_npz(path, {**arrays, "frame_size": np.asarray(self.frame_size, np.int64),
+                         FORMAT_KEY: np.asarray(FORMAT_VERSION)})
 
     @classmethod
     def load(cls, path: str | os.PathLike, frame_size: tuple[int, int] | None = None,
@@ -113,13 +110,7 @@ class RemapRectifier:
                 its sizes differ from the expected ones.
         """
         path = Path(path)
-        if not path.is_file():
-            raise InputError(f"{path}: file not found")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-            raise InputError(f"{path}: not a readable .npz file ({err.__class__.__name__})") from None
+        arrays = read_npz(path)
         if arrays.get(FORMAT_KEY, np.asarray(-1)).tolist() != FORMAT_VERSION:
             raise InputError(f"{path}: not a mirrorstereo remap file (no '{FORMAT_KEY}: {FORMAT_VERSION}')")
         missing = [key for key in (*_MAP_KEYS, "frame_size") if key not in arrays]

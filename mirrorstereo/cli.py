@@ -370,6 +370,7 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     from mirrorstereo.rectify import rectification_maps
     from mirrorstereo.runtime.bundle import Bundle
     from mirrorstereo.runtime.remap import RemapRectifier
+    from mirrorstereo.sim.random_scene import PlacementError
     from mirrorstereo.sim.scene import load_scene
 
     if args.json:
@@ -397,11 +398,21 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
                              f"{'x'.join(map(str, bundle.calib.rectified_size))} px, this rig's calibration gives "
                              f"{'x'.join(map(str, sim.calib.rectified_size))} px")
         matcher, name = bundle.matcher, f"{bundle.matcher.name} of bundle {args.bundle}"
-    rows = []
+    rows, skipped = [], []
     for scene in tqdm(scenes, desc="scenes", unit="scene", disable=args.no_progress):
-        rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher,
-                                    depth_models=(args.depth_model,), pictures=args.pictures, arrays=args.arrays)
-    print(f"{len(rows)} objects in {len(scenes)} scenes, matcher {name} (0..{matcher.max_disparity_px} px), "
+        try:
+            rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher,
+                                        depth_models=(args.depth_model,), pictures=args.pictures, arrays=args.arrays)
+        except PlacementError as err:  # a seed whose objects do not fit the views: the others still count
+            tqdm.write(f"warning: {err}; seed skipped", file=sys.stderr)
+            skipped.append(scene)
+    if len(skipped) == len(scenes):
+        raise InputError(f"--seeds: no scene could be made (seeds {', '.join(map(str, skipped))}: their objects do "
+                         f"not fit the rig's views)")
+    measured = len(scenes) - len(skipped)
+    print(f"{len(rows)} objects in {measured} scenes" + (f" ({len(skipped)} seeds skipped: "
+          f"{', '.join(map(str, skipped))})" if skipped else "") +
+          f", matcher {name} (0..{matcher.max_disparity_px} px), "
           f"depth model {args.depth_model}: median |error|, objects within 5 %, worst")
     print(budget_table(rows))
     print("area with the true labels, by the true surface's slope under each 2x2 block (cut: the truth's depth "

@@ -265,10 +265,12 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     _, calib, pose, _, _ = calibrated_chain("default")  # the session's calibration, not a second one
     monkeypatch.setattr("mirrorstereo.calib.simulated.simulated_calibration",
                         lambda rig, **_: SimulatedCalibration(calib, pose, tmp_path / "unused.yaml"))
-    code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--json", tmp_path / "o.json",
+    code, out, err = run(capsys, "objects-check", "--seeds", "1,1165", "--no-progress", "--json", tmp_path / "o.json",
                          "--pictures", tmp_path / "pictures", "--arrays", tmp_path / "arrays")
     assert code == 0, err
-    assert "3 objects in 1 scenes" in out and out.count("| all_true |") == 3
+    # seed 1165's objects do not fit the views: a warning, and the other seed still measured
+    assert "seed 1165: placed only 2 of 3 objects" in err and "seed skipped" in err and "Traceback" not in err
+    assert "3 objects in 1 scenes (1 seeds skipped: 1165)" in out and out.count("| all_true |") == 3
     assert "by the true surface's slope" in out and all(f"| {band} |" in out for band in ("0-40", "70-90", "cut"))
     assert "if the blocks of one band were exact" in out  # and its table: one row per band, 3 objects each
     assert all(out.count(f"| {band} | exact ") == 1 for band in ("0-40", "70-90", "cut")) and "/3, alone " in out
@@ -301,6 +303,8 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--bundle",
                          DEFAULT_BUNDLE.parent / "fast")
     assert code == 2 and "180x264 px, this rig's calibration gives 360x528 px" in _one_error_line(err)
+    code, out, err = run(capsys, "objects-check", "--seeds", "1165", "--no-progress")
+    assert code == 2 and "no scene could be made (seeds 1165" in _one_error_line(err.split("seed skipped")[-1])
     with pytest.raises(SystemExit) as exit_info:  # argparse's own usage error
         run(capsys, "objects-check", "--seeds", "3-1")
     assert exit_info.value.code == 2 and "no seeds in '3-1'" in capsys.readouterr().err

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from mirrorstereo.check import MirrorStereoError
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.rig.virtual import virtual_cameras
 from mirrorstereo.sim.board import _corners_in_views
@@ -69,6 +70,10 @@ def _apart_in_views(centres: np.ndarray, radii: np.ndarray, eyes: list[np.ndarra
     return True
 
 
+class PlacementError(MirrorStereoError, ValueError):
+    """No placement of a seed's objects was found in the rig's views (a few seeds of narrow requests)."""
+
+
 def random_object_scene(seed: int, rig: RigSpec | None = None, count: int | None = None,
                         depth_range_mm: tuple[float, float] = (300.0, 800.0), wall_mm: float = 950.0,
                         margin_px: float = 16.0, allow_occlusion: bool = False,
@@ -90,7 +95,9 @@ def random_object_scene(seed: int, rig: RigSpec | None = None, count: int | None
         SceneSpec whose first primitive is the wall (object id 0), then the objects (ids 1..count).
 
     Raises:
-        ValueError: no placement found (rig views too narrow for the requested objects).
+        ValueError: a bad ``count`` or ``kinds``.
+        PlacementError: no placement found for this seed (rig views too narrow for the requested objects;
+            with the three kinds and no occlusion about one seed in 400 on the default rig, e.g. 1165).
     """
     rig = _default_rig() if rig is None else rig
     rng = np.random.default_rng(seed)
@@ -135,4 +142,5 @@ def random_object_scene(seed: int, rig: RigSpec | None = None, count: int | None
             light = tuple(float(v) for v in (rng.uniform(-0.5, 0.5), rng.uniform(-0.7, -0.2), -1.0))
             return SceneSpec(name=f"random-{seed}", objects=(wall, *objects), light_direction=light,
                              ambient=float(rng.uniform(0.3, 0.45)))
-    raise ValueError(f"rig {rig.name!r}: placed only {len(objects)} of {count} objects that both views see")
+    raise PlacementError(f"rig {rig.name!r}, seed {seed}: placed only {len(objects)} of {count} objects that "
+                         f"both views see")

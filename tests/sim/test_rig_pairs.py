@@ -194,3 +194,16 @@ def test_bad_arguments_raise(kwargs):
     seed = kwargs.pop("seed", 0)
     with pytest.raises(ValueRangeError):
         make_rig_pair(seed, *_chain(), **kwargs)
+
+
+def test_a_seed_whose_objects_do_not_fit_raises_a_placement_error():
+    # seed 1165 of the acceptance's scenes (a sphere, a box and a cylinder, none hiding another) finds no
+    # place for its third object in the default rig's views; a project error (one line on the command line)
+    from mirrorstereo.check import MirrorStereoError
+    from mirrorstereo.sim.random_scene import PlacementError, random_object_scene
+
+    kinds = ("sphere", "box", "cylinder")
+    with pytest.raises(PlacementError, match="seed 1165: placed only 2 of 3 objects") as info:
+        random_object_scene(1165, kinds=kinds)  # the shipped default rig
+    assert isinstance(info.value, MirrorStereoError) and isinstance(info.value, ValueError)
+    assert len(random_object_scene(1164, kinds=kinds).objects) == 4  # the wall and three

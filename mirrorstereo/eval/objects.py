@@ -32,7 +32,7 @@ the 70-90 degree band alone would put every sphere outside 5 %
 every band in error: the faces' excess and the steep rims' deficit cancel.
 
 **Offline area experiments**: ``objects-check --arrays DIR`` (``scene_object_errors(arrays=DIR)``) saves each
-scene's estimate and truth as ``seed<N>.npz`` (:data:`ARRAY_FIELDS`, about 2.5 MB a scene), and
+scene's estimate and truth as ``seed<N>.npz`` (:data:`ARRAY_FIELDS`, about 2 MB a scene), and
 :func:`replay_areas` measures every saved object's area again with another surface
 (:func:`~mirrorstereo.recon.object_surface` settings, or any function of the depth and labels) without
 rendering or matching again: a surface variant over 300 objects in about 45 s, against about six

@@ -409,10 +409,9 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     if len(skipped) == len(scenes):
         raise InputError(f"--seeds: no scene could be made (seeds {', '.join(map(str, skipped))}: their objects do "
                          f"not fit the rig's views)")
-    measured = len(scenes) - len(skipped)
-    print(f"{len(rows)} objects in {measured} scenes" + (f" ({len(skipped)} seeds skipped: "
-          f"{', '.join(map(str, skipped))})" if skipped else "") +
-          f", matcher {name} (0..{matcher.max_disparity_px} px), "
+    skip_note = f" ({len(skipped)} seeds skipped: {', '.join(map(str, skipped))})" if skipped else ""
+    print(f"{len(rows)} objects in {len(scenes) - len(skipped)} scenes{skip_note}, "
+          f"matcher {name} (0..{matcher.max_disparity_px} px), "
           f"depth model {args.depth_model}: median |error|, objects within 5 %, worst")
     print(budget_table(rows))
     print("area with the true labels, by the true surface's slope under each 2x2 block (cut: the truth's depth "

@@ -465,13 +465,11 @@ def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = No
         focal = (intrinsics[0], intrinsics[1])
         if surface is not None:
             surface_depth = surface(depth, labels, focal)
-        elif measure.surface is not None:
-            surface_depth = object_surface(depth, labels, focal, measure.surface)
-        else:
-            surface_depth = depth
+        else:  # as area_points: None triangulates on the measured points themselves
+            surface_depth = None if measure.surface is None else object_surface(depth, labels, focal, measure.surface)
+        area_points_mm = None if surface_depth is None else points_from_pinhole(surface_depth, intrinsics)
         found = {m.label: m.area_mm2 for m in measure_objects(points_from_pinhole(depth, intrinsics), labels, focal,
-                                                              None, measure,
-                                                              points_from_pinhole(surface_depth, intrinsics))}
+                                                              None, measure, area_points_mm)}
         seed = int(path.stem[len("seed"):])
         out += [AreaReplay(seed, str(kind), float(true), found.get(int(label), math.nan))
                 for label, kind, true in zip(data["assignment"], data["kinds"], data["true_area_mm2"])]

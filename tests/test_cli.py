@@ -231,6 +231,7 @@ def _replayed_areas_are_the_checks(folder, rows):
     from mirrorstereo.check import InputError
     from mirrorstereo.eval.objects import replay_areas
     from mirrorstereo.recon import MeasureConfig, SurfaceConfig, object_surface
+    from mirrorstereo.segment import WatershedConfig
 
     assert [p.name for p in folder.iterdir()] == ["seed1.npz"]
     replayed = replay_areas(folder)
@@ -241,10 +242,20 @@ def _replayed_areas_are_the_checks(folder, rows):
     assert all(abs(a.error - b.error) > 1e-4 for a, b in zip(flat, replayed))
     raw = replay_areas(folder, lambda depth, labels, focal: depth)
     assert [r.error for r in raw] == [r.error for r in replay_areas(folder, measure=MeasureConfig(surface=None))]
+    # segmented again with the check's own settings (its matcher's: the defaults), the same labels and areas;
+    # without the outline's matting, other labels
+    assert [r.error for r in replay_areas(folder, segmentation=WatershedConfig())] == [r.error for r in replayed]
+    unmatted = replay_areas(folder, segmentation=WatershedConfig(matte_window_px=0))
+    assert any(abs(a.error - b.error) > 1e-4 for a, b in zip(unmatted, replayed))
     with pytest.raises(InputError, match="cut at 80 degrees, not 70"):
         replay_areas(folder, measure=MeasureConfig(max_slope_deg=70.0))
     with pytest.raises(InputError, match="no seed<N>.npz arrays"):
         replay_areas(folder / "none")
+    saved = dict(np.load(folder / "seed1.npz"))
+    np.savez(folder / "seed2.npz", **{k: v for k, v in saved.items() if not k.startswith("segmented_")})
+    assert len(replay_areas(folder)) == 2 * len(replayed)  # arrays saved before the segmented disparity
+    with pytest.raises(InputError, match=r"seed2.npz: not saved by objects-check --arrays \(no segmented_dis"):
+        replay_areas(folder, segmentation=WatershedConfig())
     np.savez(folder / "seed2.npz", labels=np.zeros((2, 2)))
     with pytest.raises(InputError, match=r"seed2.npz: not saved by objects-check --arrays \(no object_depth_mm,"):
         replay_areas(folder)

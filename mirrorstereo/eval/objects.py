@@ -34,9 +34,9 @@ every band in error: the faces' excess and the steep rims' deficit cancel.
 **Offline area experiments**: ``objects-check --arrays DIR`` (``scene_object_errors(arrays=DIR)``) saves each
 scene's estimate and truth as ``seed<N>.npz`` (:data:`ARRAY_FIELDS`, about 2 MB a scene), and
 :func:`replay_areas` measures every saved object's area again with another surface
-(:func:`~mirrorstereo.recon.object_surface` settings, or any function of the depth and labels) without
-rendering or matching again: a surface variant over 300 objects in about 45 s, against about six
-minutes for the check itself.
+(:func:`~mirrorstereo.recon.object_surface` settings, or any function of the depth and labels), or on the
+labels of other watershed settings, without rendering or matching again: a surface variant over 300 objects
+in about 45 s, a segmentation variant in about a minute, against about six minutes for the check itself.
 
 ``mirrorstereo objects-check --seeds 100-129`` prints the tables; the regression test of
 ``tests/recon/test_measure.py`` runs the same code on seeds 0 and 1.
@@ -55,14 +55,14 @@ import numpy as np
 
 from mirrorstereo.check import InputError
 from mirrorstereo.io import read_npz, write_image, write_npz
-from mirrorstereo.match import MatcherConfig, SgmConfig
+from mirrorstereo.match import Disparity, MatcherConfig, SgmConfig
 from mirrorstereo.recon import (MeasureConfig, max_disparity_px, measure_objects, object_surface, points_from_depth,
                                points_from_pinhole, reconstruct_frame, triangle_areas)
 from mirrorstereo.recon.measure import area_points, block_areas
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.runtime.remap import RemapRectifier
-from mirrorstereo.segment import WatershedConfig, match_objects
+from mirrorstereo.segment import WatershedConfig, match_objects, segment_objects
 from mirrorstereo.sim.random_scene import random_object_scene
 from mirrorstereo.sim.render import RenderOptions, render
 from mirrorstereo.sim.scene import SceneSpec
@@ -80,7 +80,8 @@ JUMP_EDGES = (0.02, 0.05)  # bands of its largest jump between them that the con
 # scene's order, its id, the label assigned to it (0: not found), its kind and its true area
 ARRAY_FIELDS = ("object_depth_mm", "labels", "left_bgr", "background_depth_mm", "true_depth_mm", "true_ids",
                 "wall_depth_mm", "intrinsics_px", "max_slope_deg", "truth_ids", "assignment", "kinds",
-                "true_area_mm2")
+                "true_area_mm2", "segmented_disparity_px", "segmented_valid")
+SEGMENTATION_FIELDS = ARRAY_FIELDS[-2:]  # what replay_areas needs only to segment again
 
 
 def slope_bands() -> tuple[str, ...]:
@@ -362,7 +363,9 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
             max_slope_deg=np.asarray(float(measure.max_slope_deg)), truth_ids=np.array(score.truth_ids, np.int64),
             assignment=np.array(score.assignment, np.int64),
             kinds=np.array([scene.objects[t].kind for t in score.truth_ids], str),
-            true_area_mm2=np.array([true[t].area_mm2 for t in score.truth_ids], np.float64)), compressed=True)
+            true_area_mm2=np.array([true[t].area_mm2 for t in score.truth_ids], np.float64),
+            segmented_disparity_px=first.segmented.disparity_px, segmented_valid=first.segmented.valid),
+                  compressed=True)
     pictured_blocks = None
     out = []
     missed = dict.fromkeys(QUANTITIES, np.nan)  # an object the watershed did not find has no measurement
@@ -425,19 +428,24 @@ class AreaReplay:
 SurfaceFunction = Callable[[np.ndarray, np.ndarray, tuple[float, float]], np.ndarray]
 
 
-def _load_arrays(path: Path) -> dict[str, np.ndarray]:
+def _load_arrays(path: Path, segment: bool = False) -> dict[str, np.ndarray]:
     data = read_npz(path)
-    missing = [name for name in ARRAY_FIELDS if name not in data]
+    needed = ARRAY_FIELDS if segment else [name for name in ARRAY_FIELDS if name not in SEGMENTATION_FIELDS]
+    missing = [name for name in needed if name not in data]
     if missing:
         raise InputError(f"{path}: not saved by objects-check --arrays (no {', '.join(missing)})")
     return data
 
 
 def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = None,
-                 measure: MeasureConfig = MeasureConfig()) -> list[AreaReplay]:
-    """Measure the area of every object that ``objects-check --arrays`` saved again, on another surface.
+                 measure: MeasureConfig = MeasureConfig(),
+                 segmentation: WatershedConfig | None = None) -> list[AreaReplay]:
+    """Measure the area of every object that ``objects-check --arrays`` saved again, on another surface, or
+    on the labels of another segmentation.
 
-    With the defaults the areas are the check's own (its ``measured`` row, first depth model).
+    With the defaults the areas are the check's own (its ``measured`` row, first depth model), and so they are
+    with ``segmentation`` the settings the check segmented with (for its matchers the defaults,
+    :func:`~mirrorstereo.segment.segmentation_for`).
 
     Args:
         folder: holds the ``seed<N>.npz`` files of :func:`scene_object_errors` (``arrays``).
@@ -445,6 +453,10 @@ def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = No
             on (e.g. :func:`~mirrorstereo.recon.object_surface` with other settings, through
             ``functools.partial``); None: ``measure.surface``'s (the measured points where that is None).
         measure: the measurement settings; its ``max_slope_deg`` must be the one the truth was saved with.
+        segmentation: None: the saved labels; watershed settings: the objects segmented again with them
+            (:func:`~mirrorstereo.segment.segment_objects` on the saved view and the disparity the check
+            segmented, ``segmented_*``), each true object's area then that of the label it matches best
+            (:func:`~mirrorstereo.segment.match_objects`). About 0.25 s a scene more.
 
     Returns:
         One :class:`AreaReplay` per saved true object, by seed and then in each scene's object order.
@@ -457,12 +469,20 @@ def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = No
         raise InputError(f"{folder}: no seed<N>.npz arrays there (mirrorstereo objects-check --arrays writes them)")
     out = []
     for path in paths:
-        data = _load_arrays(path)
+        data = _load_arrays(path, segmentation is not None)
         if float(data["max_slope_deg"]) != measure.max_slope_deg:
             raise InputError(f"{path}: its truth was measured with the depth-jump cut at "
                              f"{float(data['max_slope_deg']):g} degrees, not {measure.max_slope_deg:g}")
         depth, labels, intrinsics = data["object_depth_mm"], data["labels"], tuple(data["intrinsics_px"])
         focal = (intrinsics[0], intrinsics[1])
+        assignment = data["assignment"]
+        if segmentation is not None:  # the view's data mask is where the saved labels are not NO_DATA
+            labels = segment_objects(data["left_bgr"], Disparity(data["segmented_disparity_px"],
+                                                                 data["segmented_valid"]),
+                                     segmentation, data_mask=labels >= 0).labels
+            score = match_objects(labels, data["true_ids"])
+            best = dict(zip(score.truth_ids.tolist(), score.assignment.tolist()))
+            assignment = [best.get(int(t), 0) for t in data["truth_ids"]]
         if surface is not None:
             surface_depth = surface(depth, labels, focal)
         else:  # as area_points: None triangulates on the measured points themselves
@@ -472,7 +492,7 @@ def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = No
                                                               None, measure, area_points_mm)}
         seed = int(path.stem[len("seed"):])
         out += [AreaReplay(seed, str(kind), float(true), found.get(int(label), math.nan))
-                for label, kind, true in zip(data["assignment"], data["kinds"], data["true_area_mm2"])]
+                for label, kind, true in zip(assignment, data["kinds"], data["true_area_mm2"])]
     return out
 
 

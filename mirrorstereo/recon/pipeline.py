@@ -85,6 +85,8 @@ class Reconstruction:
             check, ``object_check_px``), pixel-locking corrected (``measure.pixel_locking``); ``depth_mm``
             itself when neither refined, checked nor corrected; None without ``objects``. The watershed
             segments on the same pixels before the correction.
+        segmented: the disparity the watershed segmented (those pixels, before the correction); None
+            without ``objects``.
     """
 
     left_bgr: np.ndarray
@@ -101,6 +103,7 @@ class Reconstruction:
     refined: bool = False
     measured: Disparity | None = None
     object_depth_mm: np.ndarray | None = None
+    segmented: Disparity | None = None
 
 
 @functools.lru_cache(maxsize=2)
@@ -222,11 +225,12 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
     if objects:
         if segmentation is None:
             segmentation = segmentation_for(object_matcher)
-        seg = segment_objects(left, classical, segmentation, data_mask=data, background_bgr=background_left)
+        segmented = classical
+        seg = segment_objects(left, segmented, segmentation, data_mask=data, background_bgr=background_left)
         labels, background = seg.labels, seg.background
         lap("segment")
     else:
-        labels, background = np.where(data, 0, -1).astype(np.int32), None
+        labels, background, segmented = np.where(data, 0, -1).astype(np.int32), None, None
 
     valid = disparity.valid & data
     depth = depth_from_disparity(disparity.disparity_px, valid, calib, depth_model, rig)
@@ -267,4 +271,4 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         warnings.warn(message, RuntimeWarning, stacklevel=2)
     return Reconstruction(left, right, disparity, labels, depth, background_depth, cloud, measurements,
                           depth_model, types.MappingProxyType(timings), tuple(messages), refine is not None,
-                          measured, object_depth)
+                          measured, object_depth, segmented)

@@ -52,3 +52,4 @@ def test_the_edge_pipeline_gives_a_dense_refined_disparity_and_a_cloud(bundle):
     assert result.refined
     data = result.labels >= 0
     assert result.disparity.valid[data].mean() > 0.99 and len(result.cloud) > 0.9 * data.sum()
+    assert result.segmented is None and result.object_depth_mm is None  # the fast path segments nothing

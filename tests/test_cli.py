@@ -243,10 +243,10 @@ def _replayed_areas_are_the_checks(folder, rows):
     raw = replay_areas(folder, lambda depth, labels, focal: depth)
     assert [r.error for r in raw] == [r.error for r in replay_areas(folder, measure=MeasureConfig(surface=None))]
     # segmented again with the check's own settings (its matcher's: the defaults), the same labels and areas;
-    # without the outline's matting, other labels
+    # without GrabCut, other labels
     assert [r.error for r in replay_areas(folder, segmentation=WatershedConfig())] == [r.error for r in replayed]
-    unmatted = replay_areas(folder, segmentation=WatershedConfig(matte_window_px=0))
-    assert any(abs(a.error - b.error) > 1e-4 for a, b in zip(unmatted, replayed))
+    flooded = replay_areas(folder, segmentation=WatershedConfig(grabcut_iterations=0))
+    assert any(abs(a.error - b.error) > 1e-4 for a, b in zip(flooded, replayed))
     with pytest.raises(InputError, match="cut at 80 degrees, not 70"):
         replay_areas(folder, measure=MeasureConfig(max_slope_deg=70.0))
     with pytest.raises(InputError, match="no seed<N>.npz arrays"):

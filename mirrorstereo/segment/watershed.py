@@ -9,9 +9,7 @@ empty rig (``background_bgr``), the colour difference to it sharpens both marker
 Without one, each flooded label is then refined by GrabCut on the view's colours
 (:func:`_refine_by_colour`): the flooding stops at an object's strongest inner edge, on a box often the
 crease to a side face the right view cannot see, and colour models of the object and of the wall around
-it take the face back. Last (again without the empty rig), every object's outermost pixels and the wall's
-beside them are decided by their colour (:func:`_refine_by_matting`): an outline pixel blends the two by
-how much of it the object covers. Once the objects are labelled, the background surface is refitted on the
+it take the face back. Once the objects are labelled, the background surface is refitted on the
 background's own pixels at ``refit_order`` (the surface the volumes close against).
 
 Holes of the matcher are filled with the farther of their row neighbours
@@ -41,7 +39,6 @@ Example:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import cv2
@@ -125,21 +122,6 @@ class WatershedConfig:
             for 19 ms less a frame, but stops short of the cut: test seed 3's cylinder +5.4 %, held-out
             volumes 294, the main job's 289 of 300.
         grabcut_margin_px: the box GrabCut works in: the object's label widened by this, px.
-        matte_window_px: without a background frame, the pixels on each side of every object's outline are
-            then decided one by one by their colour (:func:`_refine_by_matting`): a pixel there blends the
-            object and the wall by how much of it the object covers, and it is the object's where that
-            share, taken against the mean colours of the object and of the wall 2 to 3.5 px away within a
-            window this wide, is above ``matte_share`` (0: no such step). The outline is where most label
-            errors lie: on held-out seeds 200-299, 86 % of the pixels the label missed or took too many lie
-            one pixel from the truth's outline, missed ones most at the objects' tops (2.6 times the other
-            sides'), where the wall's contrast is lowest. ``objects-check --depth-model traced --bundle
-            mirrorstereo/models/default``, areas within 5 %: seeds 100-199 (where the window and the share
-            were chosen: 5 / 7 / 9 px gave 220 / 217 / 215 of 300) 203 -> 220, held-out 200-299 210 -> 219,
-            test 0-9 24 -> 24 of 30; mean IoU 0.973 -> 0.971 on 200-299 (more pixels change than the areas
-            show, but the labels' net shortfall at the tops is gone). About 5 ms a full-resolution frame.
-        matte_share: see ``matte_window_px``, in (0, 1). A pixel whose centre the outline passes through is
-            half covered; on seeds 100-199 0.4 / 0.45 / 0.5 gave 215 / 217 / 209 of 300 (7 px window): the
-            mean colour of the object 2 px in is a little nearer the wall's than the colour at the outline.
         refit_order: order (1, 2 or 3) of the background surface refitted, after labelling, on the pixels
             labelled background (:func:`~mirrorstereo.segment.background.refit_background_surface`);
             the returned ``background`` is that surface. 3: on development seeds 100-109 the volumes
@@ -165,8 +147,6 @@ class WatershedConfig:
     occlusion_ramp_px: int = 0
     grabcut_iterations: int = 4
     grabcut_margin_px: int = 15
-    matte_window_px: int = 5
-    matte_share: float = 0.45
 
     def __post_init__(self) -> None:
         if self.background_order not in (1, 2):
@@ -178,7 +158,7 @@ class WatershedConfig:
             raise ValueError(f"background_px ({self.background_px}) must be below foreground_px "
                              f"({self.foreground_px})")
         for name in ("foreground_erode_px", "background_erode_px", "min_object_px", "hole_margin_px",
-                     "occlusion_ramp_px", "grabcut_iterations", "grabcut_margin_px", "matte_window_px"):
+                     "occlusion_ramp_px", "grabcut_iterations", "grabcut_margin_px"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {value!r}")
@@ -188,8 +168,6 @@ class WatershedConfig:
             raise ValueError("difference_background must be >= 0 and below difference_foreground")
         if self.smooth_px < 0:
             raise ValueError(f"smooth_px: expected >= 0, got {self.smooth_px}")
-        if not 0 < self.matte_share < 1:
-            raise ValueError(f"matte_share: expected a value in (0, 1), got {self.matte_share}")
         if self.refit_order not in (1, 2, 3):
             raise ValueError(f"refit_order: expected 1, 2 or 3, got {self.refit_order}")
 
@@ -326,22 +304,6 @@ def _difference(left_bgr: np.ndarray, background_bgr: np.ndarray, smooth_px: flo
     return cv2.GaussianBlur(diff, (0, 0), max(smooth_px, 1.0))
 
 
-def _mean_colour(image: np.ndarray, mask: np.ndarray, window_px: int) -> tuple[np.ndarray, np.ndarray]:
-    """The mean colour of the ``mask`` pixels in the ``window_px`` square around each pixel, and their count.
-
-    Args:
-        image: (H, W, 3) float32 image; mask: (H, W) bool.
-
-    Returns:
-        ((H, W, 3) float32 mean, (H, W) float32 count): the mean is 0 where the count is 0.
-    """
-    box = (window_px, window_px)
-    weight = mask.astype(np.float32)
-    count = cv2.boxFilter(weight, -1, box, normalize=False)
-    total = cv2.boxFilter(image * weight[..., None], -1, box, normalize=False)
-    return total / np.maximum(count, 1)[..., None], count
-
-
 def _lines_by_colour(left_bgr: np.ndarray, markers: np.ndarray, lines: np.ndarray,
                      grown: np.ndarray) -> np.ndarray:
     """(H, W) int32 labels for the watershed line pixels: a line pixel next to an object goes to it where
@@ -361,8 +323,15 @@ def _lines_by_colour(left_bgr: np.ndarray, markers: np.ndarray, lines: np.ndarra
     """
     beside = cv2.dilate(np.where(lines, 0, markers).astype(np.float32), _disk(1)).astype(np.int32)
     image = left_bgr.astype(np.float32)
-    object_mean, object_count = _mean_colour(image, markers >= _WS_FIRST_OBJECT, 5)
-    background_mean, background_count = _mean_colour(image, markers == _WS_BACKGROUND, 5)
+    box = (5, 5)
+
+    def mean_colour(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        count = cv2.boxFilter(mask.astype(np.float32), -1, box, normalize=False)
+        total = cv2.boxFilter(image * mask[..., None], -1, box, normalize=False)
+        return total / np.maximum(count, 1)[..., None], count
+
+    object_mean, object_count = mean_colour(markers >= _WS_FIRST_OBJECT)
+    background_mean, background_count = mean_colour(markers == _WS_BACKGROUND)
     nearer_object = (np.linalg.norm(image - object_mean, axis=-1)
                      < np.linalg.norm(image - background_mean, axis=-1))
     to_object = (lines & (beside >= _WS_FIRST_OBJECT) & (object_count > 0)
@@ -419,53 +388,6 @@ def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.nda
         region = out[box]
         region[own & ~found] = BACKGROUND
         region[found & (region == BACKGROUND)] = label
-    return out
-
-
-MATTE_BAND_PX = (2.0, 3.5)  # the object's and the wall's reference colours: pixels this far from the outline
-
-
-def _refine_by_matting(left_bgr: np.ndarray, labels: np.ndarray, config: WatershedConfig) -> np.ndarray:
-    """(H, W) int32 labels whose outline pixels, on both sides, are decided by the share of them each object
-    covers (``matte_window_px``, ``matte_share``).
-
-    A pixel straddling an outline blends the two sides' colours: I = a F + (1 - a) B, a the share of it the
-    object covers. F is the mean colour of the object's pixels ``MATTE_BAND_PX`` in from its outline within
-    the window around the pixel, B that of the background pixels as far out; a is the projection of I - B on
-    F - B. The candidates are the object's outermost pixels and the background pixels beside it (4-connected),
-    with both means present; an object's pixel goes to the background below ``matte_share``, a background pixel
-    to the object above it. Objects are done in label order, each on its box.
-
-    Args:
-        left_bgr: (H, W, 3) uint8 BGR rectified left view.
-        labels: (H, W) int32: -1 no data, 0 background, 1..N objects.
-        config: uses ``matte_window_px`` and ``matte_share``.
-    """
-    out = labels.copy()
-    height, width = labels.shape
-    window = config.matte_window_px
-    pad = config.matte_window_px + int(math.ceil(MATTE_BAND_PX[1])) + 1
-    near, far = MATTE_BAND_PX
-    for label in np.unique(labels[labels > 0]):  # a loop over objects, each on its box
-        rows, cols = np.nonzero(out == label)
-        if rows.size == 0:
-            continue
-        box = (slice(max(rows.min() - pad, 0), min(rows.max() + pad + 1, height)),
-               slice(max(cols.min() - pad, 0), min(cols.max() + pad + 1, width)))
-        region = out[box]
-        own, wall = region == label, region == BACKGROUND
-        inside = cv2.distanceTransform(own.astype(np.uint8), cv2.DIST_L2, 5)
-        outside = cv2.distanceTransform((~own).astype(np.uint8), cv2.DIST_L2, 5)
-        image = left_bgr[box].astype(np.float32)
-        object_mean, object_count = _mean_colour(image, own & (inside >= near) & (inside <= far), window)
-        wall_mean, wall_count = _mean_colour(image, wall & (outside >= near) & (outside <= far), window)
-        contrast = object_mean - wall_mean
-        with np.errstate(invalid="ignore", divide="ignore"):
-            share = ((image - wall_mean) * contrast).sum(axis=-1) / (contrast * contrast).sum(axis=-1)
-        candidate = ((own & (inside <= 1)) | (wall & (outside <= 1))) & (object_count > 0) & (wall_count > 0)
-        candidate &= np.isfinite(share)
-        region[candidate & own & (share <= config.matte_share)] = BACKGROUND
-        region[candidate & wall & (share > config.matte_share)] = label
     return out
 
 
@@ -566,8 +488,6 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
     labels = np.where(data, labels, NO_DATA).astype(np.int32)
     if difference is None and config.grabcut_iterations > 0:
         labels = _refine_by_colour(left_bgr, labels, measured, near, config)
-    if difference is None and config.matte_window_px > 0:
-        labels = _refine_by_matting(left_bgr, labels, config)
     surface = refit_background_surface(surface, disparity.disparity_px, measured & (labels == BACKGROUND),
                                        order=config.refit_order, inlier_px=config.inlier_px)
     return Segmentation(labels, n_objects, surface, residual)

@@ -161,8 +161,7 @@ def test_match_objects_is_one_to_one_and_counts_false_positives():
 @pytest.mark.parametrize("field, value", [("background_order", 3), ("foreground_px", 0.5),
                                           ("min_object_px", -1), ("smooth_px", -1.0), ("refit_order", 4),
                                           ("occlusion_margin_px", -1.0), ("grabcut_iterations", -1),
-                                          ("grabcut_margin_px", 1.5), ("matte_window_px", -1),
-                                          ("matte_share", 0.0), ("matte_share", 1.0)])
+                                          ("grabcut_margin_px", 1.5)])
 def test_config_rejects_values_that_cannot_work(field, value):
     with pytest.raises(ValueError, match=field):
         WatershedConfig(**{field: value})
@@ -250,39 +249,6 @@ def test_grabcut_gives_an_object_its_shaded_side_face_and_not_the_wall():
     np.testing.assert_array_equal(_refine_by_colour(image, labels, measured, np.zeros_like(near), WatershedConfig()),
                                   labels)
 
-def test_matting_moves_an_outline_a_pixel_off_onto_the_truth():
-    # a textured disc rendered with its outline pixels blending disc and wall by coverage (16 samples a
-    # pixel); the truth is the pixels whose centre the disc covers. A label one pixel too small or too large
-    # (10 % of the disc's pixels) comes back to within 4 %, more than half its wrong pixels mended; nothing
-    # more than a pixel from the label's outline changes, nor the pixels without data
-    import cv2
-
-    from mirrorstereo.segment.watershed import _refine_by_matting
-
-    rng = np.random.default_rng(5)
-    s = 4
-    v, u = (np.mgrid[0:H * s, 0:W * s] + 0.5) / s - 0.5
-    coverage = ((u - 64.7) ** 2 + (v - 45.3) ** 2 < 25.4 ** 2).reshape(H, s, W, s).mean(axis=(1, 3))[..., None]
-    rows, cols = np.mgrid[0:H, 0:W]
-    truth = (cols - 64.7) ** 2 + (rows - 45.3) ** 2 < 25.4 ** 2
-    wall = np.array([150, 110, 90]) + 25 * _smooth_noise(rng, (H, W))[..., None]
-    disc = np.array([60, 200, 210]) * (0.75 + 0.15 * _smooth_noise(rng, (H, W)))[..., None]
-    image = coverage * disc + (1 - coverage) * wall + rng.normal(0, 1, (H, W, 3))
-    image = np.clip(image, 0, 255).astype(np.uint8)
-    square = np.ones((3, 3), np.uint8)
-    for morph in (cv2.erode, cv2.dilate):
-        labels = morph(truth.astype(np.uint8), square).astype(np.int32)
-        labels[:5, :5] = NO_DATA
-        out = _refine_by_matting(image, labels, WatershedConfig())
-        wrong_before, wrong_after = np.sum((labels == 1) != truth), np.sum((out == 1) != truth)
-        assert abs((labels == 1).sum() / truth.sum() - 1) > 0.09
-        assert abs((out == 1).sum() / truth.sum() - 1) < 0.04, morph
-        assert wrong_after < 0.5 * wrong_before, (wrong_before, wrong_after)
-        away = cv2.dilate(np.abs(cv2.Laplacian(labels.astype(np.float32), -1)).astype(bool).astype(np.uint8), square)
-        np.testing.assert_array_equal(out[away == 0], labels[away == 0])
-    assert np.all(out[:5, :5] == NO_DATA)
-
-
 # ------------------------------------------------------------------------------------------------
 # Rendered scenes through the default rig and its calibration (made by the calibrate stage).
 
@@ -350,8 +316,8 @@ def test_occlusion_band_keeps_the_wall_an_object_hides_from_the_right_view():
 def test_occlusion_ramp_keeps_the_wall_a_one_pass_matcher_ramps_an_object_into():
     # the bundle's one-pass edge SGM on seed 5: its box's disparity ramps down into the band the box
     # hides from the right view; without the ramp setting 782 of those wall pixels end up in objects, with
-    # it 480, for 23 object pixels more lost (73 -> 96), the watershed's labels alone. GrabCut and the
-    # outline's matting after it (the default): 180 leaked, 55 lost (GrabCut alone: 184, 51)
+    # it 480, for 23 object pixels more lost (73 -> 96), the watershed's labels alone. GrabCut after it
+    # (the default): 184 leaked, 51 lost
     import dataclasses
 
     from mirrorstereo.eval.truth import rectified_truth
@@ -375,8 +341,7 @@ def test_occlusion_ramp_keeps_the_wall_a_one_pass_matcher_ramps_an_object_into()
     ramps = (0, segmentation_for(matcher).occlusion_ramp_px)
     for ramp in ramps:
         labels = segment_objects(result.left_bgr, result.disparity,
-                                 WatershedConfig(occlusion_ramp_px=ramp, grabcut_iterations=0,
-                                                 matte_window_px=0)).labels
+                                 WatershedConfig(occlusion_ramp_px=ramp, grabcut_iterations=0)).labels
         leaked[ramp] = int((hidden_wall & (labels > 0)).sum())
         lost[ramp] = int(((left.object_id > 0) & (labels == 0)).sum())
     none, ramped = ramps

@@ -620,7 +620,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(seed<N>-<kind>.png)")
     p.add_argument("--arrays", default=None, metavar="DIR",
                    help="save each scene's estimate and truth as seed<N>.npz there, to measure the areas again on "
-                        "other surfaces offline (mirrorstereo.eval.objects.replay_areas)")
+                        "other surfaces or other segmentations offline (mirrorstereo.eval.objects.replay_areas)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_objects_check)
 

@@ -77,11 +77,12 @@ JUMP_EDGES = (0.02, 0.05)  # bands of its largest jump between them that the con
 # what objects-check --arrays saves of each scene: the estimate's object depth, labels, rectified left view
 # and fitted background; the truth's depth, object ids (-1 without data) and wall; the rectified view's
 # (fx, fy, cx, cy) in px and the cut the truth was measured with; per true object found or not, in the
-# scene's order, its id, the label assigned to it (0: not found), its kind and its true area
+# scene's order, its id, the label assigned to it (0: not found), its kind and its true area; then the
+# disparity (px) and its valid mask the watershed segmented, which replay_areas needs only to segment again
+SEGMENTATION_FIELDS = ("segmented_disparity_px", "segmented_valid")
 ARRAY_FIELDS = ("object_depth_mm", "labels", "left_bgr", "background_depth_mm", "true_depth_mm", "true_ids",
                 "wall_depth_mm", "intrinsics_px", "max_slope_deg", "truth_ids", "assignment", "kinds",
-                "true_area_mm2", "segmented_disparity_px", "segmented_valid")
-SEGMENTATION_FIELDS = ARRAY_FIELDS[-2:]  # what replay_areas needs only to segment again
+                "true_area_mm2") + SEGMENTATION_FIELDS
 
 
 def slope_bands() -> tuple[str, ...]:
@@ -356,7 +357,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     score = match_objects(first.labels, ids)
     if arrays is not None:
         Path(arrays).mkdir(parents=True, exist_ok=True)
-        write_npz(Path(arrays) / f"seed{seed}.npz", dict(
+        saved = dict(
             object_depth_mm=first.object_depth_mm, labels=first.labels, left_bgr=first.left_bgr,
             background_depth_mm=first.background_depth_mm, true_depth_mm=truth.depth_mm, true_ids=ids,
             wall_depth_mm=wall, intrinsics_px=np.array([P[0, 0], P[1, 1], P[0, 2], P[1, 2]], np.float64),
@@ -364,8 +365,8 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
             assignment=np.array(score.assignment, np.int64),
             kinds=np.array([scene.objects[t].kind for t in score.truth_ids], str),
             true_area_mm2=np.array([true[t].area_mm2 for t in score.truth_ids], np.float64),
-            segmented_disparity_px=first.segmented.disparity_px, segmented_valid=first.segmented.valid),
-                  compressed=True)
+            segmented_disparity_px=first.segmented.disparity_px, segmented_valid=first.segmented.valid)
+        write_npz(Path(arrays) / f"seed{seed}.npz", saved, compressed=True)
     pictured_blocks = None
     out = []
     missed = dict.fromkeys(QUANTITIES, np.nan)  # an object the watershed did not find has no measurement

@@ -8,6 +8,7 @@ atomic writers.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -212,10 +213,10 @@ class _Setup:
         own = bundle is not None and (args.calib is None or sha256_file(args.calib) == sha256_file(
             bundle.root / CALIBRATION_FILE))
         self.rectifier = bundle.rectifier if own else None
-        if own and args.matcher is None and args.max_disparity is None:
+        if own and args.matcher is None and args.max_disparity is None and args.near_mm is None:
             self.matcher = bundle.matcher
-        else:
-            max_d = args.max_disparity or max_disparity_px(self.calib, args.near_mm)
+        else:  # an empty range (--max-disparity 0) is the matcher settings' own error, not the default
+            max_d = max_disparity_px(self.calib, args.near_mm) if args.max_disparity is None else args.max_disparity
             self.matcher = _matcher(args.matcher or "sgm", max_d, None if args.no_refine else bundle)
         self.refiner = None
         if bundle is not None and not args.no_refine:
@@ -483,6 +484,37 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _int_from_to(low: int, high: int):
+    """An argparse type: an integer in ``low``..``high``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer {low}..{high}, got {text!r}")
+        return value
+    return parse
+
+
+def _finite_float(low: float, strict: bool):
+    """An argparse type: a finite number above ``low`` (``strict``) or at least ``low``; NaN and inf are
+    refused here, before any work (``float`` alone lets them through to the library, or past it)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (np.isfinite(value) and (value > low if strict else value >= low)):
+            raise argparse.ArgumentTypeError(f"expected a finite number {'>' if strict else '>='} {low:g}, "
+                                             f"got {text!r}")
+        return value
+    return parse
+
+
+_positive_float, _non_negative_float = _finite_float(0.0, strict=True), _finite_float(0.0, strict=False)
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
@@ -506,8 +538,9 @@ def _calibration_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--matcher", choices=["sad", "ssd", "sgm", "graphcut"], default=None,
                    help="default: the bundle's, else sgm")
     p.add_argument("--max-disparity", type=int, default=None,
-                   help="disparity search range, px (default: the bundle's, else from --near-mm and the calibration)")
-    p.add_argument("--near-mm", type=float, default=None,
+                   help="disparity search range, px (default: the bundle's; given --near-mm or without a bundle, from "
+                        "the nearest depth and the calibration)")
+    p.add_argument("--near-mm", type=_positive_float, default=None,
                    help="nearest depth to search, mm (default: recon.NEAR_MM, 330)")
 
 
@@ -519,17 +552,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("render", help="ray-trace a scene through a rig")
     p.add_argument("--rig", default="default", help="shipped rig name or rig file (default: default)")
     p.add_argument("--scene", default="default", help="shipped scene name or scene file (default: default)")
-    p.add_argument("--supersample", type=int, default=2, help="s x s rays per pixel (default 2)")
-    p.add_argument("--noise", type=float, default=1.0, help="sensor noise sigma, grey levels (default 1)")
+    p.add_argument("--supersample", type=_int_from_to(1, 8), default=2, help="s x s rays per pixel, 1..8 (default 2)")
+    p.add_argument("--noise", type=_non_negative_float, default=1.0, help="sensor noise sigma, grey levels (default 1)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("render-boards", help="render checkerboard frames for calibration")
     p.add_argument("--rig", default="default")
-    p.add_argument("--count", type=int, default=20)
+    p.add_argument("--count", type=_positive_int, default=20)
     p.add_argument("--board", type=_board, default=(9, 6), help="inner corners COLSxROWS (default 9x6)")
-    p.add_argument("--square-mm", type=float, default=16.0)
+    p.add_argument("--square-mm", type=_positive_float, default=16.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_render_boards)
@@ -537,10 +570,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="calibrate both mirror views from checkerboard frames")
     p.add_argument("images", nargs="+", help="raw frames showing the board in both views")
     p.add_argument("--board", type=_board, required=True, help="inner corners COLSxROWS, e.g. 9x6")
-    p.add_argument("--square-mm", type=float, required=True, help="square size, mm")
+    p.add_argument("--square-mm", type=_positive_float, required=True, help="square size, mm")
     p.add_argument("--model", choices=["standard", "radial", "rational", "thin_prism"], default="standard",
                    help="distortion model of each view (default standard: k1 k2 p1 p2 k3)")
-    p.add_argument("--split-px", type=float, default=None, help="raw column where the mirrors meet")
+    p.add_argument("--split-px", type=_non_negative_float, default=None, help="raw column where the mirrors meet")
     p.add_argument("--rig-name", default="", help="recorded in the calibration file")
     p.add_argument("--fit-rig", default=None, metavar="RIG",
                    help="also fit the physical rig, starting from this rig file's design (its camera block: the "
@@ -580,7 +613,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("source", help="a folder of raw frames (sorted by name) or a video file")
     _calibration_arguments(p)
     p.add_argument("--out", default=None, help="folder for one reconstruction per frame and stream.json")
-    p.add_argument("--limit", type=int, default=None, help="stop after N frames")
+    p.add_argument("--limit", type=_positive_int, default=None, help="stop after N frames")
     p.add_argument("--every", type=_positive_int, default=10, help="a progress line every N frames (default 10)")
     p.set_defaults(func=cmd_stream)
 
@@ -627,8 +660,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calib-check", help="calibrate rendered boards and measure on held-out boards")
     p.add_argument("--rig", nargs="+", default=["default", "planar", "wide"])
     p.add_argument("--model", nargs="+", default=["standard", "rational", "thin_prism"])
-    p.add_argument("--train", type=int, default=20, help="training boards (default 20)")
-    p.add_argument("--held-out", type=int, default=8, help="held-out boards (default 8)")
+    p.add_argument("--train", type=_positive_int, default=20, help="training boards (default 20)")
+    p.add_argument("--held-out", type=_positive_int, default=8, help="held-out boards (default 8)")
     p.add_argument("--held-out-depth", type=float, nargs=2, metavar=("NEAR", "FAR"), default=None,
                    help="held-out boards' distances from the mirrors' edge, mm (default: the rig's working range); "
                         "also prints the signed depth error by depth")
@@ -667,6 +700,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mirrorstereo {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (``| head``): stop quietly, as other tools do
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error when Python flushes
+        return 1
     return 0
 
 

@@ -100,6 +100,58 @@ def _one_error_line(err: str) -> str:
     return lines[0]
 
 
+BAD_NUMBERS = [  # (argv before --out, the argument the one error line names)
+    (("render", "--supersample", "0"), "--supersample"), (("render", "--supersample", "9"), "--supersample"),
+    (("render", "--noise", "nan"), "--noise"), (("render", "--noise", "-1"), "--noise"),
+    (("render-boards", "--count", "0"), "--count"), (("render-boards", "--square-mm", "inf"), "--square-mm"),
+    (("calibrate", "frame.png", "--board", "9x6", "--square-mm", "nan"), "--square-mm"),
+    (("calibrate", "frame.png", "--board", "9x6", "--square-mm", "16", "--split-px", "nan"), "--split-px"),
+    (("reconstruct", "frame.png", "--near-mm", "-5"), "--near-mm"), (("reconstruct", "frame.png", "--near-mm", "nan"),
+                                                                     "--near-mm"),
+    (("stream", "frames", "--limit", "0"), "--limit"),
+    (("calib-check", "--train", "0"), "--train"), (("calib-check", "--held-out", "-1"), "--held-out"),
+]
+
+
+@pytest.mark.parametrize("argv, argument", BAD_NUMBERS, ids=[" ".join(a[-2:]) for a, _ in BAD_NUMBERS])
+def test_bad_numbers_are_refused_before_any_work(tmp_path, capsys, argv, argument):
+    # NaN, inf, zero counts and negative sizes: each once went through to a traceback from the library's own
+    # check (render --noise -1, --supersample 0, --square-mm nan), to a frame of NaN noise written with exit
+    # code 0 (render --noise nan), or to a misleading error after minutes of rendering (calib-check
+    # --held-out 0: "found only 0 of 0 board poses")
+    out_argv = () if argv[0] in ("calib-check", "objects-check") else ("--out", tmp_path / "out")
+    with pytest.raises(SystemExit) as exit_info:
+        run(capsys, *argv, *out_argv)
+    out, err = capsys.readouterr()
+    assert exit_info.value.code == 2 and not out and "Traceback" not in err
+    assert f"argument {argument}: expected " in err.strip().splitlines()[-1]
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_closed_stdout_stops_quietly(tmp_path):
+    import subprocess
+    import sys
+
+    # a command whose reader goes away (``mirrorstereo ... | head -1``): exit 1, no traceback
+    script = ("import sys, mirrorstereo.cli as cli\n"
+              "cli.cmd_render = lambda args: [print('line', i, flush=True) for i in range(10 ** 6)]\n"
+              f"sys.exit(cli.main(['render', '--out', {str(tmp_path / 'out')!r}]))\n")
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert child.stdout.readline() == b"line 0\n"
+    child.stdout.close()
+    err = child.stderr.read().decode()
+    assert child.wait(timeout=60) == 1 and "Traceback" not in err and "Broken pipe" not in err, err
+
+
+def test_render_options_refuse_nan():
+    from mirrorstereo.sim.render import RenderOptions
+
+    for field in ("noise_sigma", "blur_sigma_px", "vignetting", "gain"):
+        with pytest.raises(ValueError, match=f"^{field}: expected"):
+            RenderOptions(**{field: float("nan")})
+    assert RenderOptions(noise_sigma=0.0, gain=2.0).gain == 2.0
+
+
 def test_calibrate_errors(tmp_path, capsys):
     capsys.readouterr()
     blank = tmp_path / "blank.png"
@@ -199,6 +251,25 @@ def test_reconstruct_bad_input(tmp_path, capsys):
     code, stdout, err = run(capsys, "reconstruct", tmp_path / "black.png", "--calib", tmp_path / "rig-calib.yaml",
                             "--out", tmp_path / "out")
     assert code == 0 and "warning:" in stdout  # an all-black frame: an empty cloud and a warning, no crash
+
+
+def test_reconstruct_search_range_follows_near_mm_and_refuses_an_empty_one(tmp_path, capsys):
+    import json
+
+    from mirrorstereo.recon import max_disparity_px
+    from mirrorstereo.rig.calibration import load_calibration
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE
+
+    frame = DEFAULT_BUNDLE.parents[2] / "examples" / "default" / "frame.png"
+    calib = load_calibration(DEFAULT_BUNDLE / "rig-calib.yaml")
+    # with the shipped bundle, --near-mm was once dropped without a word (the bundle's 0..111 px searched)
+    code, _, err = run(capsys, "reconstruct", frame, "--near-mm", 500, "--out", tmp_path / "near")
+    assert code == 0, err
+    searched = json.loads((tmp_path / "near" / "report.json").read_text())["max_disparity_px"]
+    assert searched == max_disparity_px(calib, 500.0) < max_disparity_px(calib)
+    # and --max-disparity 0 for the bundle's default range
+    code, _, err = run(capsys, "reconstruct", frame, "--max-disparity", 0, "--out", tmp_path / "empty")
+    assert code == 2 and "disparity range is empty" in _one_error_line(err) and not (tmp_path / "empty").exists()
 
 
 def test_disparity_command_on_a_generated_pair(tmp_path, capsys):

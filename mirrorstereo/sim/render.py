@@ -12,6 +12,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -55,8 +56,14 @@ class RenderOptions:
             raise ValueError(f"threads: expected >= 1, got {self.threads}")
         if not 1 <= self.supersample <= 8:
             raise ValueError(f"supersample: expected 1..8, got {self.supersample}")
-        if self.noise_sigma < 0 or self.blur_sigma_px < 0 or not 0 <= self.vignetting < 1 or self.gain <= 0:
-            raise ValueError("noise_sigma, blur_sigma_px must be >= 0, vignetting in [0, 1), gain > 0")
+        # written so that NaN fails each test (every comparison with NaN is false)
+        for name in ("noise_sigma", "blur_sigma_px"):
+            if not 0 <= getattr(self, name) < math.inf:
+                raise ValueError(f"{name}: expected a finite value >= 0, got {getattr(self, name)}")
+        if not 0 <= self.vignetting < 1:
+            raise ValueError(f"vignetting: expected a value in [0, 1), got {self.vignetting}")
+        if not 0 < self.gain < math.inf:
+            raise ValueError(f"gain: expected a finite value > 0, got {self.gain}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -403,7 +403,8 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     for scene in tqdm(scenes, desc="scenes", unit="scene", disable=args.no_progress):
         try:
             rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher,
-                                        depth_models=(args.depth_model,), pictures=args.pictures, arrays=args.arrays)
+                                        depth_models=(args.depth_model,), pictures=args.pictures, arrays=args.arrays,
+                                        noise_sigma=args.noise)
         except PlacementError as err:  # a seed whose objects do not fit the views: the others still count
             tqdm.write(f"warning: {err}; seed skipped", file=sys.stderr)
             skipped.append(scene)
@@ -413,7 +414,8 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     skip_note = f" ({len(skipped)} seeds skipped: {', '.join(map(str, skipped))})" if skipped else ""
     print(f"{len(rows)} objects in {len(scenes) - len(skipped)} scenes{skip_note}, "
           f"matcher {name} (0..{matcher.max_disparity_px} px), "
-          f"depth model {args.depth_model}: median |error|, objects within 5 %, worst")
+          f"depth model {args.depth_model}, sensor noise {args.noise:g} grey levels: median |error|, objects within "
+          f"5 %, worst")
     print(budget_table(rows))
     print("area with the true labels, by the true surface's slope under each 2x2 block (cut: the truth's depth "
           "jumps): mean share of the true area, and the error the estimate's blocks there add, median (mean abs)")
@@ -646,6 +648,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--board-depth", type=float, nargs=2, metavar=("NEAR", "FAR"), default=None,
                    help="calibration boards' distances from the mirrors' edge, mm (default: the rig's working "
                         "range)")
+    p.add_argument("--noise", type=_non_negative_float, default=1.0, metavar="SIGMA",
+                   help="the rendered frames' sensor noise, grey levels (default 1)")
     p.add_argument("--json", default=None, help="also write every object's errors to this JSON file")
     p.add_argument("--pictures", default=None, metavar="DIR",
                    help="write a picture of each object whose area or volume is more than 5 %% off: its label "

@@ -110,6 +110,7 @@ BAD_NUMBERS = [  # (argv before --out, the argument the one error line names)
                                                                      "--near-mm"),
     (("stream", "frames", "--limit", "0"), "--limit"),
     (("calib-check", "--train", "0"), "--train"), (("calib-check", "--held-out", "-1"), "--held-out"),
+    (("objects-check", "--noise", "nan"), "--noise"),
 ]
 
 
@@ -390,6 +391,30 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     with pytest.raises(SystemExit) as exit_info:  # argparse's own usage error
         run(capsys, "objects-check", "--seeds", "3-1")
     assert exit_info.value.code == 2 and "no seeds in '3-1'" in capsys.readouterr().err
+
+
+def test_objects_check_renders_with_the_noise_asked_for(tmp_path, capsys, monkeypatch):
+    from mirrorstereo.calib.simulated import SimulatedCalibration
+    from mirrorstereo.eval import objects
+    from tests.conftest import calibrated_chain
+
+    _, calib, pose, _, _ = calibrated_chain("default")
+    monkeypatch.setattr("mirrorstereo.calib.simulated.simulated_calibration",
+                        lambda rig, **_: SimulatedCalibration(calib, pose, tmp_path / "unused.yaml"))
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def spy_render(rig, scene, options):
+        seen.append(options.noise_sigma)
+        raise Stop
+
+    monkeypatch.setattr(objects, "render", spy_render)
+    for argv, noise in (((), 1.0), (("--noise", "0"), 0.0), (("--noise", "2.5"), 2.5)):
+        with pytest.raises(Stop):
+            run(capsys, "objects-check", "--seeds", "1", "--no-progress", *argv)
+        assert seen[-1] == noise
 
 
 def test_board_depth_ranges_are_checked_before_any_rendering(capsys):

@@ -297,7 +297,8 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                         depth_models: tuple[str, ...] = ("pinhole",), measure: MeasureConfig = MeasureConfig(),
                         segmentation: WatershedConfig | None = None,
                         kinds: tuple[str, ...] = KINDS, pictures: str | os.PathLike | None = None,
-                        within: float = 0.05, arrays: str | os.PathLike | None = None) -> list[ObjectErrors]:
+                        within: float = 0.05, arrays: str | os.PathLike | None = None,
+                        noise_sigma: float = 1.0) -> list[ObjectErrors]:
     """Render a scene, reconstruct it, and compare every true object that the watershed found.
 
     Args:
@@ -313,6 +314,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
             off gets ``seed<seed>-<kind>.png`` there (:func:`object_picture`).
         arrays: a folder: the scene's estimate (first depth model) and truth go to ``seed<seed>.npz`` there
             (:data:`ARRAY_FIELDS`), for :func:`replay_areas`.
+        noise_sigma: the rendered frame's sensor noise, grey levels (:class:`~mirrorstereo.sim.render.RenderOptions`).
 
     Returns:
         One :class:`ObjectErrors` per true object, in the scene's object order.
@@ -321,7 +323,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         scene, seed = seed, -1
     else:
         scene = random_object_scene(seed, rig, kinds=kinds)
-    frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
+    frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=noise_sigma))
     results = {model: reconstruct_frame(frame.image, calib, matcher, rectifier, rig, depth_model=model,
                                         segmentation=segmentation, measure=measure) for model in depth_models}
     first = results[depth_models[0]]

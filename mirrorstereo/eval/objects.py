@@ -9,13 +9,15 @@ with the same measurement on the truth: the scene ray-traced along the rectified
 **The error budget** replaces one measured input of :func:`~mirrorstereo.recon.measure_objects` by its
 truth at a time, so a row says how much of an object's error that input carries:
 
-* ``measured``: the reconstruction as it is;
-* ``true_depth``: the true depth on the pixels the matcher measured (its holes and labels kept);
+* ``measured``: the reconstruction as it is (its points placed by its depth model,
+  :func:`~mirrorstereo.recon.points_from_depth`: with ``traced`` on the traced rays);
+* ``true_depth``: the true depth on the pixels the matcher measured (its holes and labels kept), its points on
+  the rays the truth was traced along (the calibrated pinhole's);
 * ``true_labels``: the simulator's object ids instead of the watershed's labels;
 * ``true_wall``: the true wall behind the objects instead of the fitted background surface (volume);
-* ``all_true``: all of them and no holes, the true depth carried to points as the estimate's is
+* ``all_true``: all of them and no holes, the true depth carried to points along the pinhole rays
   (``points_from_depth``), its area on those points (not on :func:`~mirrorstereo.recon.object_surface`):
-  every error is ~0 unless the traced rays and the calibrated model disagree (a check of the harness).
+  every error is ~0 unless the truth's rays and the calibrated model disagree (a check of the harness).
 
 Every other row triangulates its area as the pipeline does (``MeasureConfig.surface``), on its own depth
 and labels.
@@ -32,7 +34,8 @@ the 70-90 degree band alone would put every sphere outside 5 %
 every band in error: the faces' excess and the steep rims' deficit cancel.
 
 **Offline area experiments**: ``objects-check --arrays DIR`` (``scene_object_errors(arrays=DIR)``) saves each
-scene's estimate and truth as ``seed<N>.npz`` (:data:`ARRAY_FIELDS`, about 2 MB a scene), and
+scene's estimate and truth as ``seed<N>.npz`` (:data:`ARRAY_FIELDS`, about 2 MB a scene; with the traced
+model the left view's rays once per folder, :data:`RAYS_FILE`, about 8 MB), and
 :func:`replay_areas` measures every saved object's area again with another surface
 (:func:`~mirrorstereo.recon.object_surface` settings, or any function of the depth and labels), or on the
 labels of other watershed settings, without rendering or matching again: a surface variant over 300 objects
@@ -44,6 +47,7 @@ in about 45 s, a segmentation variant in about a minute, against about six minut
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from dataclasses import asdict, dataclass, replace
@@ -59,6 +63,7 @@ from mirrorstereo.match import Disparity, MatcherConfig, SgmConfig
 from mirrorstereo.recon import (MeasureConfig, max_disparity_px, measure_objects, object_surface, points_from_depth,
                                points_from_pinhole, reconstruct_frame, triangle_areas)
 from mirrorstereo.recon.measure import area_points, block_areas
+from mirrorstereo.recon.traced import left_rays, points_on_rays
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.runtime.remap import RemapRectifier
@@ -78,8 +83,11 @@ JUMP_EDGES = (0.02, 0.05)  # bands of its largest jump between them that the con
 # and fitted background; the truth's depth, object ids (-1 without data) and wall; the rectified view's
 # (fx, fy, cx, cy) in px and the cut the truth was measured with; per true object found or not, in the
 # scene's order, its id, the label assigned to it (0: not found), its kind and its true area; then the
-# disparity (px) and its valid mask the watershed segmented, which replay_areas needs only to segment again
+# disparity (px) and its valid mask the watershed segmented, which replay_areas needs only to segment again;
+# the depth model, and with ``traced`` the digest of the left view's rays saved once in the folder (RAYS_FILE),
+# which place the estimate's points (older arrays have neither: pinhole)
 SEGMENTATION_FIELDS = ("segmented_disparity_px", "segmented_valid")
+RAYS_FILE = "left_rays.npz"
 ARRAY_FIELDS = ("object_depth_mm", "labels", "left_bgr", "background_depth_mm", "true_depth_mm", "true_ids",
                 "wall_depth_mm", "intrinsics_px", "max_slope_deg", "truth_ids", "assignment", "kinds",
                 "true_area_mm2") + SEGMENTATION_FIELDS
@@ -337,11 +345,12 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                                                     points if area is None else area)}
 
     depth = first.object_depth_mm  # the objects' own depth (no refinement here; checked both ways)
-    points = points_from_depth(depth, calib)
+    model = first.depth_model  # places the estimate's points; the truth's lie on the pinhole rays it traced
+    points = points_from_depth(depth, calib, model)
     true_on_measured = np.where(np.isfinite(depth), truth.depth_mm, np.nan).astype(np.float32)
     # each surface once: the measured and true-wall rows share one, the slope table the true-labels row's
-    surfaces = {"measured": area_points(depth, first.labels, calib, measure),
-                "true_labels": area_points(depth, true_labels, calib, measure)}
+    surfaces = {"measured": area_points(depth, first.labels, calib, measure, model),
+                "true_labels": area_points(depth, true_labels, calib, measure, model)}
     background = first.background_depth_mm
     variants = {  # (measurements, labelled by the truth's ids)
         "measured": (by_label(points, first.labels, background, surfaces["measured"]), False),
@@ -367,7 +376,9 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
             assignment=np.array(score.assignment, np.int64),
             kinds=np.array([scene.objects[t].kind for t in score.truth_ids], str),
             true_area_mm2=np.array([true[t].area_mm2 for t in score.truth_ids], np.float64),
-            segmented_disparity_px=first.segmented.disparity_px, segmented_valid=first.segmented.valid)
+            segmented_disparity_px=first.segmented.disparity_px, segmented_valid=first.segmented.valid,
+            depth_model=np.asarray(model), rays_sha256=np.asarray(_save_rays(Path(arrays), calib) if model == "traced"
+                                                                    else ""))
         write_npz(Path(arrays) / f"seed{seed}.npz", saved, compressed=True)
     pictured_blocks = None
     out = []
@@ -431,6 +442,38 @@ class AreaReplay:
 SurfaceFunction = Callable[[np.ndarray, np.ndarray, tuple[float, float]], np.ndarray]
 
 
+def _rays_digest(offset_mm: np.ndarray, slope: np.ndarray) -> str:
+    return hashlib.sha256(offset_mm.tobytes() + slope.tobytes()).hexdigest()
+
+
+def _save_rays(folder: Path, calib: RigCalibration) -> str:
+    """Write the traced left rays of ``calib`` to ``folder``/RAYS_FILE unless the same are there; their digest."""
+    offset, slope = left_rays(calib)
+    digest = _rays_digest(offset, slope)
+    path = folder / RAYS_FILE
+    try:
+        if path.exists() and str(read_npz(path)["sha256"]) == digest:
+            return digest
+    except (InputError, KeyError):
+        pass  # unreadable or not ours: written again
+    write_npz(path, dict(offset_mm=offset, slope=slope, sha256=np.asarray(digest)), compressed=True)
+    return digest
+
+
+def _load_rays(path: Path, folder: Path, digest: str) -> tuple[np.ndarray, np.ndarray]:
+    """The saved rays a traced scene's arrays (``path``) were placed with, checked against their digest."""
+    rays = folder / RAYS_FILE
+    try:
+        data = read_npz(rays)
+        offset, slope = data["offset_mm"], data["slope"]
+    except (InputError, KeyError):
+        raise InputError(f"{path}: saved with the traced model, but {rays} is missing or not readable") from None
+    if _rays_digest(offset, slope) != digest:
+        raise InputError(f"{path}: saved with other rays than {rays} holds (another calibration wrote into the "
+                         f"same folder)")
+    return offset, slope
+
+
 def _load_arrays(path: Path, segment: bool = False) -> dict[str, np.ndarray]:
     data = read_npz(path)
     needed = ARRAY_FIELDS if segment else [name for name in ARRAY_FIELDS if name not in SEGMENTATION_FIELDS]
@@ -465,12 +508,13 @@ def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = No
         One :class:`AreaReplay` per saved true object, by seed and then in each scene's object order.
 
     Raises:
-        InputError: the folder holds no arrays, a file is not readable or not complete, or the cut differs.
+        InputError: the folder holds no arrays, a file is not readable or not complete, the cut differs, or
+            the rays a traced scene was placed with are missing or not the folder's.
     """
     paths = sorted(Path(folder).glob("seed*.npz"), key=lambda p: (len(p.stem), p.stem))
     if not paths:
         raise InputError(f"{folder}: no seed<N>.npz arrays there (mirrorstereo objects-check --arrays writes them)")
-    out = []
+    out, rays = [], {}
     for path in paths:
         data = _load_arrays(path, segmentation is not None)
         if float(data["max_slope_deg"]) != measure.max_slope_deg:
@@ -490,9 +534,16 @@ def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = No
             surface_depth = surface(depth, labels, focal)
         else:  # as area_points: None triangulates on the measured points themselves
             surface_depth = None if measure.surface is None else object_surface(depth, labels, focal, measure.surface)
-        area_points_mm = None if surface_depth is None else points_from_pinhole(surface_depth, intrinsics)
-        found = {m.label: m.area_mm2 for m in measure_objects(points_from_pinhole(depth, intrinsics), labels, focal,
-                                                              None, measure, area_points_mm)}
+        digest = str(data["rays_sha256"]) if "rays_sha256" in data else ""
+        if digest and digest not in rays:
+            rays[digest] = _load_rays(path, Path(folder), digest)
+
+        def placed(depth_mm: np.ndarray) -> np.ndarray:  # as points_from_depth with the saved depth model
+            return points_on_rays(depth_mm, *rays[digest]) if digest else points_from_pinhole(depth_mm, intrinsics)
+
+        area_points_mm = None if surface_depth is None else placed(surface_depth)
+        found = {m.label: m.area_mm2 for m in measure_objects(placed(depth), labels, focal, None, measure,
+                                                              area_points_mm)}
         seed = int(path.stem[len("seed"):])
         out += [AreaReplay(seed, str(kind), float(true), found.get(int(label), math.nan))
                 for label, kind, true in zip(assignment, data["kinds"], data["true_area_mm2"])]

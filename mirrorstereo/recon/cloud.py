@@ -17,8 +17,12 @@ Two depth models, both from :mod:`mirrorstereo.rig.depth` (the only place a dept
   convex mirror's view has no single centre of projection, so the pinhole model's depth drifts away from
   the boards' depths (default rig: +0.4 % near, -0.3 % at 850-1070 mm); the traced depth does not.
 
-Points: X = (u - cx) Z / fx, Y = (v - cy) Z / fy, Z (rectified left camera frame, mm; u, v pixel centres
-at integer coordinates; fx, fy, cx, cy from the left view's ``P_rect``).
+Points (rectified left camera frame, mm; u, v pixel centres at integer coordinates): through the pinhole,
+X = (u - cx) Z / fx, Y = (v - cy) Z / fy, Z (fx, fy, cx, cy from the left view's ``P_rect``); with the
+``traced`` model, at Z on the pixel's own traced ray, so that a point is the one the two rays triangulate
+(the pinhole ray of a convex mirror's view is off the traced one by 0.34 mm at the objects' depths, median,
+0.84 at the 90th percentile, against 0.13 and 0.25 mm for the traced rays: rendered seeds 200-209, each
+pixel's physical point placed at its own depth).
 
 Example:
     >>> import numpy as np
@@ -44,7 +48,7 @@ from typing import Literal
 import numpy as np
 
 from mirrorstereo.check import ConfigError, InputError, ValueRangeError, check_positive, check_shape
-from mirrorstereo.recon.traced import traced_points
+from mirrorstereo.recon.traced import left_rays, points_on_rays, traced_points
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.depth import depth_mirror, depth_pinhole, disparity_pinhole
 from mirrorstereo.rig.spec import RigSpec
@@ -145,13 +149,23 @@ def depth_from_disparity(disparity_px: np.ndarray, valid: np.ndarray, calib: Rig
     return depth.astype(np.float32)
 
 
-def points_from_depth(depth_mm: np.ndarray, calib: RigCalibration) -> np.ndarray:
+def points_from_depth(depth_mm: np.ndarray, calib: RigCalibration, model: DepthModel = "pinhole") -> np.ndarray:
     """(H, W, 3) float32 points (X, Y, Z) of a depth map, rectified left camera frame, mm; NaN where Z is.
 
     Args:
         depth_mm: (H, W) float Z, mm, NaN where unknown.
-        calib: gives fx, fy, cx, cy of the rectified left view (``left.P_rect``).
+        calib: gives fx, fy, cx, cy of the rectified left view (``left.P_rect``), and with ``traced`` its rays.
+        model: the depth model the depth came from: ``traced`` puts each point on its pixel's traced left ray
+            (:func:`~mirrorstereo.recon.traced.left_rays`; the pinhole ray where a pixel has none), the
+            others on the pinhole's.
+
+    Raises:
+        ConfigError: ``traced`` without a rig fit. ShapeError: ``traced`` and not the rectified size.
     """
+    if model == "traced":
+        width, height = calib.rectified_size
+        check_shape(depth_mm, (height, width), "depth_mm (the calibration's rectified size)")
+        return points_on_rays(depth_mm, *left_rays(calib))
     P = calib.left.P_rect
     return points_from_pinhole(depth_mm, (P[0, 0], P[1, 1], P[0, 2], P[1, 2]))
 

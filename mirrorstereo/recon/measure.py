@@ -328,7 +328,7 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
 
 
 def area_points(depth_mm: np.ndarray, labels: np.ndarray, calib: RigCalibration,
-                config: MeasureConfig = MeasureConfig()) -> np.ndarray | None:
+                config: MeasureConfig = MeasureConfig(), model: DepthModel = "pinhole") -> np.ndarray | None:
     """The points :func:`measure_objects` triangulates the objects' areas on (its ``area_points_mm``): those of
     :func:`~mirrorstereo.recon.surface.object_surface` of ``depth_mm``, or None where ``config.surface`` is
     None (the measured points themselves).
@@ -338,6 +338,7 @@ def area_points(depth_mm: np.ndarray, labels: np.ndarray, calib: RigCalibration,
         labels: (h, w) int: objects 1..N, 0 background, negative no data.
         calib: the rig's calibration (the rectified left view's rays and focal length).
         config: see :class:`MeasureConfig` (``surface``).
+        model: the depth model ``depth_mm`` came from, which places the points (:func:`points_from_depth`).
 
     Example:
         >>> from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
@@ -358,7 +359,7 @@ def area_points(depth_mm: np.ndarray, labels: np.ndarray, calib: RigCalibration,
     if config.surface is None:
         return None
     P = calib.left.P_rect
-    return points_from_depth(object_surface(depth_mm, labels, (P[0, 0], P[1, 1]), config.surface), calib)
+    return points_from_depth(object_surface(depth_mm, labels, (P[0, 0], P[1, 1]), config.surface), calib, model)
 
 
 @dataclass(frozen=True, eq=False)
@@ -417,8 +418,8 @@ def reconstruct_objects(left_bgr: np.ndarray, disparity: Disparity, calib: RigCa
     if seg.background is not None:
         surface = seg.background.evaluate(depth.shape)
         background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
-    points = points_from_depth(depth, calib)
+    points = points_from_depth(depth, calib, depth_model)
     P = calib.left.P_rect
     objects = measure_objects(points, seg.labels, (P[0, 0], P[1, 1]), background_depth, measure,
-                              area_points(depth, seg.labels, calib, measure))
+                              area_points(depth, seg.labels, calib, measure, depth_model))
     return ObjectReconstruction(seg.labels, depth, background_depth, points, objects)

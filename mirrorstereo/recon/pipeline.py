@@ -238,7 +238,7 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
     if background is not None:
         surface = background.evaluate(depth.shape)
         background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
-    points = points_from_depth(depth, calib)
+    points = points_from_depth(depth, calib, depth_model)
     cloud = point_cloud(points, left, labels)
     lap("depth")
 
@@ -255,9 +255,9 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         if classical is not disparity:  # refined, checked both ways, or pixel-locking corrected
             object_depth = depth_from_disparity(classical.disparity_px, classical.valid & data, calib, depth_model,
                                                 rig)
-        object_points = points if object_depth is depth else points_from_depth(object_depth, calib)
+        object_points = points if object_depth is depth else points_from_depth(object_depth, calib, depth_model)
         measurements = measure_objects(object_points, labels, (P[0, 0], P[1, 1]), background_depth, measure,
-                                       area_points(object_depth, labels, calib, measure))
+                                       area_points(object_depth, labels, calib, measure, depth_model))
         lap("measure")
     else:
         object_depth = None

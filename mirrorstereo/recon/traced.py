@@ -142,3 +142,46 @@ def traced_points(true_disparity_px: np.ndarray, calib: RigCalibration) -> np.nd
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     out[v, u] = _to_rectified_left(calib, triangulate_rays(left_o[v, u], left_d[v, u], origin, direction))
     return out
+
+
+@functools.lru_cache(maxsize=4)
+def left_rays(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray]:
+    """The left view's traced ray of every rectified pixel, as its point at depth Z: offset + Z slope, in the
+    rectified left camera frame (so the offset's Z is 0 and the slope's 1, and Z is kept exactly).
+
+    Where a pixel's ray misses its own mirror, the pinhole ray of ``P_rect`` stands in (offset 0, slope
+    ((u - cx) / fx, (v - cy) / fy, 1)): those pixels have no traced depth anyway.
+
+    Returns:
+        (offset (H, W, 3) float32 mm, slope (H, W, 3) float32 mm per mm of depth); (H, W) the rectified size.
+
+    Raises:
+        ConfigError: the calibration has no rig fit.
+    """
+    left_o, left_d, _, _ = ray_tables(calib)
+    origin = _to_rectified_left(calib, left_o)
+    direction = left_d @ (calib.left.R_rect @ calib.traced.R).T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slope = direction / direction[..., 2:]
+        offset = origin - origin[..., 2:] * slope
+    width, height = calib.rectified_size
+    P = calib.left.P_rect
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    pinhole = np.stack([(u - P[0, 2]) / P[0, 0], (v - P[1, 2]) / P[1, 1], np.ones_like(u)], axis=-1)
+    missing = ~(np.isfinite(offset).all(axis=-1) & np.isfinite(slope).all(axis=-1))
+    offset[missing], slope[missing] = 0.0, pinhole[missing]
+    offset[..., 2], slope[..., 2] = 0.0, 1.0
+    return offset.astype(np.float32), slope.astype(np.float32)
+
+
+def points_on_rays(depth_mm: np.ndarray, offset_mm: np.ndarray, slope: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float32 points at depths ``depth_mm`` (H, W) on per-pixel rays X = ``offset_mm`` + Z ``slope``
+    (each (H, W, 3), :func:`left_rays`), mm; NaN where Z is.
+
+    Example:
+        >>> offset = np.array([[[1.0, 0.0, 0.0]]]); slope = np.array([[[0.5, -0.25, 1.0]]])
+        >>> points_on_rays(np.array([[400.0]]), offset, slope).tolist()
+        [[[201.0, -100.0, 400.0]]]
+    """
+    depth = np.asarray(depth_mm, np.float32)[..., None]
+    return (offset_mm + depth * slope).astype(np.float32)

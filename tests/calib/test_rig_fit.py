@@ -174,6 +174,43 @@ def test_traced_depth_by_distance_on_the_convex_rigs(name, bound_pct):
         assert np.abs(traced).max() < np.abs([band[2] for band in found["pinhole"]]).max(), found
 
 
+def test_traced_points_lie_on_the_traced_rays():
+    # a pixel's depth through the traced model belongs to the point its traced ray reaches. The rendered
+    # scene's physical point seen at each object pixel, placed at its own depth: here (seed 200, this
+    # calibration) 0.17 mm off on the pinhole ray, median (0.35 mm at the 90th percentile), 0.024 mm (0.035)
+    # on the traced ray; objects-check's calibration, seeds 200-209: 0.34 (0.84) and 0.13 (0.25) mm
+    from mirrorstereo.recon import points_from_depth
+    from mirrorstereo.recon.traced import raw_pixels
+    from mirrorstereo.sim.random_scene import random_object_scene
+    from mirrorstereo.sim.raytrace import scene_frame
+    from mirrorstereo.sim.render import trace_scene
+    from mirrorstereo.sim.scene import compile_scene
+    from mirrorstereo.sim.truth import traced_rectified_truth
+
+    rig, calib, _, train, _ = calibrated("default", fit_rig=True)
+    R, t = left_camera_pose(calib, images(train), [c for _, c in train], BOARD.corners, BOARD.square_mm)
+    scene = random_object_scene(200, rig)
+    width, height = calib.rectified_size
+    rows, cols = np.nonzero(traced_rectified_truth(rig, scene, calib, (R, t), (height, width)).object_id > 0)
+    origin, direction, *_ = trace_camera_rays(rig, raw_pixels(calib, calib.left, np.stack([cols, rows], 1)
+                                                              .astype(np.float64)))
+    hit, _ = trace_scene(compile_scene(scene, *scene_frame(rig)), origin, direction)
+    seen = ((origin + direction * hit[:, None]) @ R.T + t) @ calib.left.R_rect.T  # what each pixel shows
+    depth = np.full((height, width), np.nan, np.float32)
+    depth[rows, cols] = seen[:, 2]
+    off = {model: np.linalg.norm(points_from_depth(depth, calib, model)[rows, cols] - seen, axis=1)
+           for model in ("pinhole", "traced")}
+    ok = np.isfinite(off["traced"]) & np.isfinite(off["pinhole"])
+    assert ok.mean() > 0.99 and len(ok) > 2000
+    assert np.median(off["traced"][ok]) < 0.2 and np.percentile(off["traced"][ok], 90) < 0.4
+    assert np.median(off["traced"][ok]) < 0.6 * np.median(off["pinhole"][ok]), {m: np.median(o[ok]) for m, o in
+                                                                                  off.items()}
+    # the depth itself is kept; without a rig fit the traced placement is refused
+    assert np.allclose(points_from_depth(depth, calib, "traced")[rows, cols, 2], seen[:, 2], atol=1e-3)
+    with pytest.raises(ConfigError, match="rig fit"):
+        points_from_depth(depth, calibrated("default")[1], "traced")
+
+
 def test_raw_pixels_agree_with_the_rectification_maps():
     # recon.traced maps rectified pixels back to raw pixels with OpenCV (no torch on the edge path); the
     # rectifier's maps come from the torch model: the two must name the same raw pixel

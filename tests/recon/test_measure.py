@@ -323,7 +323,7 @@ def test_the_main_jobs_range_reaches_the_nearest_acceptance_objects():
     assert abs(sphere.errors["traced"]["distance"]) <= 0.05, sphere.errors["traced"]  # the issue's bound
 
 
-def test_the_main_jobs_objects_are_measured_on_pixels_both_passes_confirm():
+def test_the_main_jobs_objects_are_measured_on_pixels_both_passes_confirm(tmp_path):
     # The bundle's one-pass edge SGM fattens seed 5's box into the wall beside its left edge; SGBM's own
     # check keeps those pixels, the label took them at the box's depth and the volume came out +5.1 %. The
     # objects' second pass (reconstruct_frame's object_check_px) drops them: +0.8 %, the sphere and the
@@ -335,10 +335,35 @@ def test_the_main_jobs_objects_are_measured_on_pixels_both_passes_confirm():
     matcher = Bundle.load(DEFAULT_BUNDLE).matcher
     assert matcher.one_pass
     rows = {r.kind: r.errors["traced"] for r in scene_object_errors(5, rig, calib, pose, rectifier, matcher,
-                                                                     depth_models=("traced",))}
+                                                                     depth_models=("traced",), arrays=tmp_path)}
     assert abs(rows["box"]["volume"]) <= 0.03, rows["box"]
     assert max(abs(r["volume"]) for r in rows.values()) <= 0.05, rows  # the issue's bound
     assert max(abs(r["distance"]) for r in rows.values()) <= 0.01, rows
+    _traced_arrays_replay_the_checks_areas(tmp_path, rows)
+
+
+def _traced_arrays_replay_the_checks_areas(folder, rows):
+    """The traced model's points lie on its rays, which the arrays' folder keeps once (left_rays.npz)."""
+    from mirrorstereo.check import InputError
+    from mirrorstereo.eval.objects import RAYS_FILE, replay_areas
+
+    assert sorted(p.name for p in folder.iterdir()) == [RAYS_FILE, "seed5.npz"]
+    replayed = {r.kind: r.error for r in replay_areas(folder)}
+    assert replayed == pytest.approx({kind: r["area"] for kind, r in rows.items()}, abs=1e-9)
+    saved = dict(np.load(folder / "seed5.npz"))
+    assert str(saved["depth_model"]) == "traced"
+    # the same depths on the pinhole rays (arrays saved before the rays were) give other areas
+    np.savez(folder / "seed6.npz", **{k: v for k, v in saved.items() if k not in ("depth_model", "rays_sha256")})
+    pinhole = [r.error for r in replay_areas(folder) if r.seed == 6]
+    assert max(abs(a - b) for a, b in zip(pinhole, replayed.values())) > 1e-4
+    # rays of another calibration in the folder, or none, are named
+    np.savez(folder / "seed7.npz", **{**saved, "rays_sha256": np.asarray("0" * 64)})
+    with pytest.raises(InputError, match="seed7.npz: saved with other rays than"):
+        replay_areas(folder)
+    (folder / "seed7.npz").unlink()
+    (folder / RAYS_FILE).unlink()
+    with pytest.raises(InputError, match=f"seed5.npz: saved with the traced model, but .*{RAYS_FILE} is missing"):
+        replay_areas(folder)
 
 
 def test_an_object_the_watershed_does_not_find_is_counted_not_a_crash(tmp_path):

@@ -148,7 +148,7 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
         rows[label] = _stats(totals)
         if refine:  # the fast path's stages, then what objects add
             for stage, values in stages.items():
-                if not objects or stage in ("check", "segment", "measure"):
+                if not objects or stage in ("flip", "check", "segment", "measure"):
                     rows[f"  {stage}"] = _stats(values)
     edge_rss = _peak_rss_mb()
     edge_torch_free = "torch" not in sys.modules

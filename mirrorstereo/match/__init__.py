@@ -12,7 +12,7 @@ from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.fill import FILLS, fill_holes, fill_scanline_background, fill_wls
 from mirrorstereo.match.graph_cut import graphcut
 from mirrorstereo.match.local import sad, ssd
-from mirrorstereo.match.matcher import check_left_right, match
+from mirrorstereo.match.matcher import check_left_right, check_upside_down, match
 from mirrorstereo.match.semiglobal import from_fixed_point, sgm, to_fixed_point
 from mirrorstereo.match.subpixel import correct_pixel_locking
 
@@ -23,6 +23,7 @@ __all__ = [
     "MatcherConfig",
     "SgmConfig",
     "check_left_right",
+    "check_upside_down",
     "correct_pixel_locking",
     "fill_holes",
     "fill_scanline_background",

@@ -97,3 +97,47 @@ def check_left_right(left_bgr: np.ndarray, right_bgr: np.ndarray, disparity: Dis
     left_px = np.where(disparity.valid, disparity.disparity_px, np.nan)
     valid = disparity.valid & left_right_check(left_px, right_px, tol_px)
     return Disparity(disparity.disparity_px, valid, disparity.cost)
+
+
+def check_upside_down(left_bgr: np.ndarray, right_bgr: np.ndarray, disparity: Disparity, config: MatcherConfig,
+                      tol_px: float = 1.0) -> Disparity:
+    """``disparity`` kept where the same matcher on both views turned upside down agrees within ``tol_px``,
+    and there the mean of the two.
+
+    OpenCV's StereoSGBM aggregates its costs along paths that all come from above (its 5- and 3-direction
+    modes make one pass down the image; only ``hh`` also goes back up), so a surface's top rows take the
+    disparity of what lies above them: on rendered object scenes (seeds 200-299, the bundle's edge SGM) 31 %
+    of the valid pixels in an object's top row, and 10 % in the next, lie nearer the wall's disparity than the
+    object's, against 3.5 % and 0.8 % at its bottom. Upside down the pull is at the bottom instead; where the
+    two passes disagree neither is kept. It costs one more run of the matcher.
+
+    Args:
+        left_bgr, right_bgr: (H, W, 3) uint8 BGR rectified views, as given to :func:`match`.
+        disparity: ``match(left_bgr, right_bgr, config)`` (or a subset of its valid pixels).
+        config: the matcher settings ``disparity`` came from.
+        tol_px: largest disagreement between the two passes, px.
+
+    Returns:
+        :class:`Disparity`: valid where both passes are valid and agree, there their mean, elsewhere
+        ``disparity``'s own values; its cost.
+
+    Example:
+        >>> from mirrorstereo.match.config import SgmConfig
+        >>> rng = np.random.default_rng(3)
+        >>> right = rng.integers(0, 256, (32, 64, 3), dtype=np.uint8)
+        >>> left = np.roll(right, 6, axis=1)  # 6 px everywhere; the first 6 columns have no match
+        >>> edge = MatcherConfig("sgm", 16, lr_tolerance_px=float("inf"),
+        ...                      sgm=SgmConfig(mode="sgbm_3way", disp12_max_diff=1))
+        >>> once = match(left, right, edge)
+        >>> both = check_upside_down(left, right, once, edge)
+        >>> bool(np.all(both.valid <= once.valid)), round(float(np.median(both.disparity_px[both.valid])), 1)
+        (True, 6.0)
+    """
+    check_shape(disparity.disparity_px, left_bgr.shape[:2], "disparity")
+    flipped = match(np.ascontiguousarray(left_bgr[::-1]), np.ascontiguousarray(right_bgr[::-1]), config)
+    other_px, other_valid = flipped.disparity_px[::-1], flipped.valid[::-1]
+    with np.errstate(invalid="ignore"):
+        agree = disparity.valid & other_valid & (np.abs(disparity.disparity_px - other_px) <= tol_px)
+    values = np.where(agree, 0.5 * (disparity.disparity_px + other_px), disparity.disparity_px)
+    return Disparity(values.astype(np.float32), agree, disparity.cost)
+

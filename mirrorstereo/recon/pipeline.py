@@ -1,5 +1,5 @@
-"""One raw frame to a reconstruction: rectify -> match [-> left-right check for the objects] [-> hole fill ->
-refine] -> segment -> depth -> point cloud -> measurements.
+"""One raw frame to a reconstruction: rectify -> match [-> upside-down and left-right checks for the objects]
+[-> hole fill -> refine] -> segment -> depth -> point cloud -> measurements.
 
 The refinement is optional and injected: any callable ``(left, right, measured, filled) -> (h, w) float32 px``,
 e.g. :class:`mirrorstereo.runtime.bundle.Refiner` (onnxruntime, no torch).
@@ -37,7 +37,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mirrorstereo.check import InputError, check_shape
-from mirrorstereo.match import Disparity, MatcherConfig, check_left_right, correct_pixel_locking, fill_holes, match
+from mirrorstereo.match import (Disparity, MatcherConfig, check_left_right, check_upside_down, correct_pixel_locking,
+                                fill_holes, match)
 from mirrorstereo.match.texture import textured, view_data, window_inside
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
 from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, area_points, measure_objects
@@ -57,6 +58,10 @@ Refine = Callable[[np.ndarray, np.ndarray, Disparity, Disparity], np.ndarray]
 # 200-299 287 -> 297 of 300; distance worst 1.3 / 1.9 / 2.1 % -> 0.6 / 1.2 / 0.9 %; areas 18 -> 19,
 # 46 -> 50, 161 -> 153. The same tolerance as a two-pass MatcherConfig's default.
 OBJECT_CHECK_PX = 1.0
+# The objects' upside-down check with an SGM whose paths all come from above (every mode but hh;
+# reconstruct_frame's object_flip_px, match.check_upside_down): SGBM drags the wall above an object into its
+# top rows, so its labels came out short there and its rim's depth mixed with the wall's.
+OBJECT_FLIP_PX = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,7 +81,8 @@ class Reconstruction:
             (``object_depth_mm``; also when refined: the network's values in an object's holes are no
             measurement of it); areas on their surface (``measure.surface``).
         depth_model: ``pinhole``, ``mirror`` or ``traced``.
-        timings_s: seconds per stage (rectify, match, [check, fill, refine,] segment, depth, measure), read-only.
+        timings_s: seconds per stage (rectify, match, [flip, check, fill, refine,] segment, depth, measure),
+            read-only.
         warnings: messages about the result (also issued through :func:`warnings.warn`).
         refined: whether the learned refinement was applied.
         measured: the matcher's own disparity (before hole filling and refinement).
@@ -131,7 +137,8 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
                       measure: MeasureConfig = MeasureConfig(),
                       background_frame_bgr: np.ndarray | None = None, refine: Refine | None = None,
                       fill: str = "scanline", objects: bool = True,
-                      object_check_px: float | None = OBJECT_CHECK_PX) -> Reconstruction:
+                      object_check_px: float | None = OBJECT_CHECK_PX,
+                      object_flip_px: float | None = OBJECT_FLIP_PX) -> Reconstruction:
     """Reconstruct one raw frame of the rig.
 
     Args:
@@ -158,6 +165,11 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
             (:func:`~mirrorstereo.match.check_left_right`, one more run of the matcher; the stage
             ``check``); the refinement and the dense depth keep the matcher's own output. None: the
             matcher's pixels as they are. Unused without ``objects`` or with a two-pass matcher.
+        object_flip_px: with SGM in a mode whose paths all come from above (all but ``hh``), the objects are
+            segmented and measured on the pixels where the matcher on both views turned upside down agrees
+            within this many px, at the mean of the two (:func:`~mirrorstereo.match.check_upside_down`, one
+            more run of the matcher, before the left-right check; the stage ``flip``); the refinement and the
+            dense depth keep the matcher's own output. None: no such check. Unused without ``objects``.
 
     Returns:
         :class:`Reconstruction`. A frame without any valid disparity (all black, textureless) gives an
@@ -205,8 +217,13 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
     # on the measured pixels (below)
     classical = disparity
     object_matcher = matcher
+    object_measured = measured
+    if objects and object_flip_px is not None and matcher.name == "sgm" and matcher.sgm.mode != "hh":
+        object_measured = check_upside_down(left, right, measured, matcher, object_flip_px)
+        classical = Disparity(object_measured.disparity_px, object_measured.valid & ~flat)
+        lap("flip")
     if objects and matcher.one_pass and object_check_px is not None:
-        checked = check_left_right(left, right, measured, matcher, object_check_px)
+        checked = check_left_right(left, right, object_measured, matcher, object_check_px)
         classical = Disparity(checked.disparity_px, checked.valid & ~flat)
         object_matcher = replace(matcher, lr_tolerance_px=object_check_px)
         lap("check")

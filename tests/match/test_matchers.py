@@ -182,3 +182,33 @@ def test_check_left_right_refuses_a_disparity_of_another_size(scene):
     small = Disparity(np.zeros((4, 4), np.float32), np.zeros((4, 4), bool))
     with pytest.raises(ShapeError):
         check_left_right(scene.left_bgr, scene.right_bgr, small, _one_pass())
+
+
+def test_check_upside_down_takes_the_background_out_of_a_surfaces_top_rows():
+    from mirrorstereo.match import SgmConfig, check_upside_down
+    from tests.match.layered_scene import make_layered_scene
+
+    scene = make_layered_scene(height=96, width=160)
+    top, bottom, x0, x1 = scene.rectangle
+    config = MatcherConfig("sgm", 32, lr_tolerance_px=float("inf"), sgm=SgmConfig(mode="sgbm", disp12_max_diff=1))
+    once = match(scene.left_bgr, scene.right_bgr, config)
+    both = check_upside_down(scene.left_bgr, scene.right_bgr, once, config)
+
+    def background_share(result, row):  # of the row's valid pixels across the rectangle, those at the back
+        valid = result.valid[row, x0 + 4:x1 - 4]
+        nearer_back = np.abs(result.disparity_px[row, x0 + 4:x1 - 4] - scene.d_back) < np.abs(
+            result.disparity_px[row, x0 + 4:x1 - 4] - scene.d_front)
+        return np.mean(nearer_back[valid]) if valid.any() else 0.0
+
+    # SGBM's paths come from above: the rectangle's top row takes the background's disparity, its bottom not
+    assert background_share(once, top) >= 0.2 and background_share(once, bottom - 1) <= 0.05
+    assert background_share(both, top) <= 0.05 and background_share(both, bottom - 1) <= 0.05
+    # inside, both passes agree: kept, at their mean, within the parabola's half pixel of the truth
+    inside = np.zeros(scene.gt_px.shape, bool)
+    inside[top + 3:bottom - 3, x0 + 4:x1 - 4] = True
+    assert np.mean(both.valid[inside]) >= 0.95
+    assert np.all(np.abs(both.disparity_px - scene.gt_px)[inside & both.valid] <= 0.5)
+    assert not (both.valid & ~once.valid).any()
+    with pytest.raises(ShapeError):
+        check_upside_down(scene.left_bgr, scene.right_bgr, Disparity(np.zeros((4, 4), np.float32),
+                                                                     np.zeros((4, 4), bool)), config)

@@ -390,8 +390,9 @@ def reconstruct_objects(left_bgr: np.ndarray, disparity: Disparity, calib: RigCa
                         background_bgr: np.ndarray | None = None) -> ObjectReconstruction:
     """The reconstruction after matching, on a given disparity: segment, depth, measure.
 
-    The steps :func:`~mirrorstereo.recon.reconstruct_frame` runs after its matcher (and refinement), for a
-    disparity from elsewhere (an ablation's post-processing, a stored result).
+    The steps :func:`~mirrorstereo.recon.reconstruct_frame` runs on the objects' disparity (after its matcher
+    and the objects' upside-down and left-right checks: its ``segmented``), for a disparity from elsewhere (an
+    ablation's post-processing, a stored result).
 
     Args:
         left_bgr: (h, w, 3) uint8 BGR rectified left view.

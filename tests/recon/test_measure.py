@@ -185,7 +185,8 @@ def test_holes_at_a_curved_rim_take_the_area_of_their_neighbourhood():
 
 def test_reconstruct_objects_is_reconstruct_frames_chain_after_matching():
     # A layered fast pair (objects before a background) as an already rectified "frame": reconstruct_objects
-    # on reconstruct_frame's own disparity must give exactly its labels, depths and measurements.
+    # on the disparity reconstruct_frame segmented (after the objects' checks) must give exactly its labels,
+    # depths and measurements.
     from mirrorstereo.recon import reconstruct_frame, reconstruct_objects
     from mirrorstereo.sim.pairs import make_pair
 
@@ -195,7 +196,8 @@ def test_reconstruct_objects_is_reconstruct_frames_chain_after_matching():
     full = reconstruct_frame(frame, calib, MatcherConfig("sgm", 32, window_size_px=3),
                              lambda _: (pair.left_bgr, pair.right_bgr))
     data = full.labels >= 0  # the frame's data mask (the labels are -1 exactly outside it)
-    alone = reconstruct_objects(full.left_bgr, full.disparity, calib, data)
+    assert "flip" in full.timings_s  # the objects' upside-down check ran: their disparity is not the matcher's
+    alone = reconstruct_objects(full.left_bgr, full.segmented, calib, data)
     np.testing.assert_array_equal(alone.labels, full.labels)
     np.testing.assert_array_equal(alone.depth_mm, full.object_depth_mm)  # pixel-locking corrected, both
     assert (alone.background_depth_mm is None) == (full.background_depth_mm is None)

@@ -14,6 +14,7 @@ from tests.conftest import calibrated, calibrated_chain
 
 H, W = 60, 90
 STAGES = {"rectify", "match", "segment", "depth", "measure"}
+FLIP = {"flip"}  # the objects' upside-down check, with SGM in its one-pass modes
 
 
 def _calibration() -> RigCalibration:
@@ -39,7 +40,7 @@ def test_all_black_frame_gives_an_empty_cloud_and_a_warning():
     assert isinstance(result, Reconstruction)
     assert len(result.cloud) == 0 and result.cloud.points_mm.shape == (0, 3) and result.objects == ()
     assert np.all(result.labels == NO_DATA) and np.all(np.isnan(result.depth_mm))
-    assert result.warnings and set(result.timings_s) == STAGES
+    assert result.warnings and set(result.timings_s) == STAGES | FLIP
 
 
 def test_textureless_frame_does_not_crash_or_invent_objects():
@@ -87,7 +88,7 @@ def test_rendered_frame_end_to_end():
     w, h = calib.rectified_size
     assert result.left_bgr.shape == result.right_bgr.shape == (h, w, 3)
     assert result.labels.shape == result.depth_mm.shape == result.disparity.shape == (h, w)
-    assert result.warnings == () and set(result.timings_s) == STAGES
+    assert result.warnings == () and set(result.timings_s) == STAGES | FLIP
     assert [m.label for m in result.objects] == [1, 2] and result.labels.max() == 2
     # the cloud is the depth map's finite pixels, coloured from the left view, with their labels
     u, v = result.cloud.pixel.T
@@ -144,10 +145,12 @@ def test_a_one_pass_matchers_objects_get_the_left_right_check():
     frame = render(rig, scene, RenderOptions(supersample=2, noise_sigma=1.0))
     one_pass = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0),
                              lr_tolerance_px=float("inf"), sgm=SgmConfig(mode="sgbm_3way", disp12_max_diff=1))
-    checked = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig)
+    # (the upside-down check off throughout: test_the_objects_get_the_upside_down_check is that one's)
+    checked = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig, object_flip_px=None)
     plain = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig, object_check_px=None,
-                              measure=MeasureConfig(pixel_locking=False))
-    two_pass = reconstruct_frame(frame.image, calib, replace(one_pass, lr_tolerance_px=1.0), rectifier, rig)
+                              measure=MeasureConfig(pixel_locking=False), object_flip_px=None)
+    two_pass = reconstruct_frame(frame.image, calib, replace(one_pass, lr_tolerance_px=1.0), rectifier, rig,
+                                 object_flip_px=None)
     assert set(checked.timings_s) == STAGES | {"check"} and set(plain.timings_s) == STAGES
     np.testing.assert_array_equal(checked.depth_mm, plain.depth_mm)
     assert plain.object_depth_mm is plain.depth_mm
@@ -164,6 +167,36 @@ def test_a_one_pass_matchers_objects_get_the_left_right_check():
     assert np.mean(error[dropped] > 0.1) > 10 * np.mean(error[kept & np.isfinite(truth)] > 0.1)
 
 
+def test_the_objects_get_the_upside_down_check():
+    # SGBM's paths all come from above; the objects' disparity is the matcher's checked upside down and then
+    # left to right (match.check_upside_down, check_left_right), the dense depth the matcher's own
+    from dataclasses import replace
+
+    from mirrorstereo.match import SgmConfig, check_left_right, check_upside_down, match
+    from mirrorstereo.match.texture import textured
+    from mirrorstereo.sim.random_scene import random_object_scene
+    from mirrorstereo.sim.render import RenderOptions, render
+
+    rig, calib, pose, _, rectifier = calibrated_chain("default")
+    frame = render(rig, random_object_scene(4, rig, kinds=("sphere", "box")), RenderOptions(supersample=2))
+    one_pass = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0),
+                             lr_tolerance_px=float("inf"), sgm=SgmConfig(mode="sgbm_3way", disp12_max_diff=1))
+    flipped = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig)
+    plain = reconstruct_frame(frame.image, calib, one_pass, rectifier, rig, object_flip_px=None)
+    assert set(flipped.timings_s) == STAGES | {"flip", "check"} and set(plain.timings_s) == STAGES | {"check"}
+    np.testing.assert_array_equal(flipped.depth_mm, plain.depth_mm)
+    left, right = flipped.left_bgr, flipped.right_bgr
+    measured = match(left, right, one_pass)
+    expected = check_left_right(left, right, check_upside_down(left, right, measured, one_pass), one_pass)
+    np.testing.assert_array_equal(flipped.segmented.disparity_px, expected.disparity_px)
+    np.testing.assert_array_equal(flipped.segmented.valid, expected.valid & textured(left, one_pass.window_size_px))
+    assert flipped.segmented.valid.sum() < plain.segmented.valid.sum()
+    # hh climbs back up: no check there
+    hh = reconstruct_frame(frame.image, calib, replace(one_pass, sgm=SgmConfig(mode="hh", disp12_max_diff=1)),
+                           rectifier, rig)
+    assert "flip" not in hh.timings_s
+
+
 def test_the_objects_depth_is_pixel_locking_corrected():
     # the objects' disparity gets match.correct_pixel_locking before their depth (MeasureConfig.pixel_locking):
     # the same pixels, each moved by less than half a pixel of disparity; the dense depth is left alone
@@ -173,8 +206,9 @@ def test_the_objects_depth_is_pixel_locking_corrected():
     rig, calib, pose, _, rectifier = calibrated_chain("default")
     frame = render(rig, random_object_scene(6, rig, kinds=("sphere", "box")), RenderOptions(supersample=2))
     matcher = MatcherConfig("sgm", max_disparity_px=max_disparity_px(calib, near_mm=400.0))
-    on = reconstruct_frame(frame.image, calib, matcher, rectifier, rig)
-    off = reconstruct_frame(frame.image, calib, matcher, rectifier, rig, measure=MeasureConfig(pixel_locking=False))
+    on = reconstruct_frame(frame.image, calib, matcher, rectifier, rig, object_flip_px=None)
+    off = reconstruct_frame(frame.image, calib, matcher, rectifier, rig, measure=MeasureConfig(pixel_locking=False),
+                            object_flip_px=None)
     assert off.object_depth_mm is off.depth_mm
     np.testing.assert_array_equal(on.depth_mm, off.depth_mm)
     np.testing.assert_array_equal(np.isfinite(on.object_depth_mm), np.isfinite(off.object_depth_mm))

@@ -60,7 +60,9 @@ Refine = Callable[[np.ndarray, np.ndarray, Disparity, Disparity], np.ndarray]
 OBJECT_CHECK_PX = 1.0
 # The objects' upside-down check with an SGM whose paths all come from above (every mode but hh;
 # reconstruct_frame's object_flip_px, match.check_upside_down): SGBM drags the wall above an object into its
-# top rows, so its labels came out short there and its rim's depth mixed with the wall's.
+# top rows, so its labels came out short there and its rim's depth mixed with the wall's. Same command as
+# above, without -> with: areas within 5 % 24 -> 24/30, 58 -> 57/90, 215 -> 228/300; mean IoU 0.975 -> 0.976,
+# 0.974 -> 0.975, 0.973 -> 0.974; volumes 30/30, 88 -> 89/90, 297 -> 296/300.
 OBJECT_FLIP_PX = 1.0
 
 

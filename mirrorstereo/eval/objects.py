@@ -446,17 +446,23 @@ def _rays_digest(offset_mm: np.ndarray, slope: np.ndarray) -> str:
     return hashlib.sha256(offset_mm.tobytes() + slope.tobytes()).hexdigest()
 
 
+_RAYS_WRITTEN: set[tuple[str, str]] = set()  # (folder, digest) this process has written or found, once each
+
+
 def _save_rays(folder: Path, calib: RigCalibration) -> str:
     """Write the traced left rays of ``calib`` to ``folder``/RAYS_FILE unless the same are there; their digest."""
     offset, slope = left_rays(calib)
     digest = _rays_digest(offset, slope)
     path = folder / RAYS_FILE
+    if (str(path), digest) in _RAYS_WRITTEN and path.exists():  # not read again for every scene of a run
+        return digest
     try:
-        if path.exists() and str(read_npz(path)["sha256"]) == digest:
-            return digest
+        found = path.exists() and str(read_npz(path)["sha256"]) == digest
     except (InputError, KeyError):
-        pass  # unreadable or not ours: written again
-    write_npz(path, dict(offset_mm=offset, slope=slope, sha256=np.asarray(digest)), compressed=True)
+        found = False  # unreadable or not ours: written again
+    if not found:
+        write_npz(path, dict(offset_mm=offset, slope=slope, sha256=np.asarray(digest)), compressed=True)
+    _RAYS_WRITTEN.add((str(path), digest))
     return digest
 
 

@@ -164,10 +164,11 @@ def left_rays(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray]:
     with np.errstate(invalid="ignore", divide="ignore"):
         slope = direction / direction[..., 2:]
         offset = origin - origin[..., 2:] * slope
+    from mirrorstereo.recon.cloud import points_from_pinhole  # here: cloud imports this module
+
     width, height = calib.rectified_size
     P = calib.left.P_rect
-    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    pinhole = np.stack([(u - P[0, 2]) / P[0, 0], (v - P[1, 2]) / P[1, 1], np.ones_like(u)], axis=-1)
+    pinhole = points_from_pinhole(np.ones((height, width)), (P[0, 0], P[1, 1], P[0, 2], P[1, 2]))  # Z = 1
     missing = ~(np.isfinite(offset).all(axis=-1) & np.isfinite(slope).all(axis=-1))
     offset[missing], slope[missing] = 0.0, pinhole[missing]
     offset[..., 2], slope[..., 2] = 0.0, 1.0

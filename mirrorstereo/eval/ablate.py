@@ -26,7 +26,8 @@ Their depth and object figures use the full truth.
   trusted or not; calibrated pinhole depth) and ``distance_err_pct``, ``area_err_pct``, ``volume_err_pct``:
   median |relative error| over the true objects of the segmentation's measurement
   (:func:`mirrorstereo.recon.reconstruct_objects`) against the same measurement of the simulator's truth
-  (:func:`mirrorstereo.eval.objects.true_objects`: the scene traced along the rectified rays),
+  (:func:`mirrorstereo.eval.objects.true_objects`: the scene traced along the rig's ray of each rectified
+  pixel),
   ``objects_found`` / ``objects_true``.
 * ``ms_per_frame``: wall time of the matcher plus the post-processing, ms.
 
@@ -85,8 +86,9 @@ BUILTIN_DATASETS = ("pairs", "rig", "motorcycle")
 THRESHOLDS_PX = (1.0, 2.0, 3.0)
 # Bump when a figure's definition changes: stored cells of an older definition are then recomputed.
 # 2: rig scenes from make_rig_pair, disparity on trusted truth; 3: objects against the truth traced along
-# the rectified rays (eval.objects.true_objects), not the resampled truth
-METRICS_VERSION = 3
+# the rectified rays (eval.objects.true_objects), not the resampled truth; 4: those rays the rig's own (what
+# each rectified pixel shows), not the calibrated pinhole's
+METRICS_VERSION = 4
 OCCLUSION_TOLERANCE_PX = 1.0
 
 KEY_COLUMNS = ("dataset", "matcher", "post", "frames")
@@ -558,8 +560,8 @@ def _rig_dataset(settings: RigData, log: Callable[[str], None]) -> EvalDataset:
                              supersample=settings.supersample)
         data = view_data_mask(pair.left_bgr) & left_valid
         gt = np.where(pair.trusted & data, pair.disparity_px, np.nan).astype(np.float32)
-        # the true objects traced along the rectified rays, volumes against the wall alone (the background)
-        *_, objects = true_objects(rig, rig_pair_scene(seed, rig), calib, sim_calib.pose, data)
+        # the true objects traced along the rig's rays of the rectified pixels, volumes against the wall alone
+        *_, objects = true_objects(rig, rig_pair_scene(seed, rig), calib, sim_calib.pose, data, left_maps=maps[0])
         return EvalFrame(f"seed {seed}", pair.left_bgr, pair.right_bgr, gt, pair.occluded,
                          RigTruth(pair, data, objects))
 

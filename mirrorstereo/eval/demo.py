@@ -61,9 +61,9 @@ def run_demo(rig: RigSpec, scene_path: Path, out: Path | None = None, matcher: s
         f"{figures['bad2_valid_pct']:.1f} % (valid pixels), density {figures['density_pct']:.1f} %")
     from mirrorstereo.eval.objects import true_objects as traced_objects
 
-    # measured against the scene traced along the rectified rays (the objects' points lie on their own
-    # rays, as the estimate's do; resampled truth moves a triangulated area by up to 14 %)
-    *_, true_objects = traced_objects(rig, scene, calib, sim_calib.pose, result.labels >= 0)
+    # measured against the scene traced along the rig's ray of each rectified pixel (the objects' points lie on
+    # their own rays, as the estimate's do; resampled truth moves a triangulated area by up to 14 %)
+    *_, true_objects = traced_objects(rig, scene, calib, sim_calib.pose, result.labels >= 0, left_maps=maps[0])
     rows = []
     log(f"{'object':>6} {'distance mm':>26} {'area mm2':>28} {'volume mm3':>32}   (measured / truth, error)")
     for obj in result.objects:

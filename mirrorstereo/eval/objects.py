@@ -3,21 +3,23 @@
 Each seeded scene (:func:`~mirrorstereo.sim.random_scene.random_object_scene`: a sphere, a box and a
 cylinder 300-800 mm from the mirrors before a textured wall) is rendered through the rig, reconstructed
 with the calibration from the calibrate stage, and each object's distance, area and volume is compared
-with the same measurement on the truth: the scene ray-traced along the rectified left view's own rays
-(:func:`~mirrorstereo.sim.truth.traced_rectified_truth`), the volume closed against the true wall.
+with the same measurement on the truth: the scene ray-traced along the rig's own ray of each rectified left
+pixel, what the pixel shows (:func:`~mirrorstereo.sim.truth.rig_rectified_truth`), the volume closed against
+the true wall.
 
 **The error budget** replaces one measured input of :func:`~mirrorstereo.recon.measure_objects` by its
 truth at a time, so a row says how much of an object's error that input carries:
 
 * ``measured``: the reconstruction as it is (its points placed by its depth model,
   :func:`~mirrorstereo.recon.points_from_depth`: with ``traced`` on the traced rays);
-* ``true_depth``: the true depth on the pixels the matcher measured (its holes and labels kept), its points on
-  the rays the truth was traced along (the calibrated pinhole's);
+* ``true_depth``: the true depth on the pixels the matcher measured (its holes and labels kept), its points
+  placed as the estimate's (by its depth model);
 * ``true_labels``: the simulator's object ids instead of the watershed's labels;
 * ``true_wall``: the true wall behind the objects instead of the fitted background surface (volume);
-* ``all_true``: all of them and no holes, the true depth carried to points along the pinhole rays
+* ``all_true``: all of them and no holes, the true depth carried to points by the estimate's depth model
   (``points_from_depth``), its area on those points (not on :func:`~mirrorstereo.recon.object_surface`):
-  every error is ~0 unless the truth's rays and the calibrated model disagree (a check of the harness).
+  every error is ~0 unless the model's rays and the rig's disagree (a check of the harness; on seeds 200-299
+  the calibrated pinhole's rays put the areas 0.4 % off, median, the traced model's 0.1 %).
 
 Every other row triangulates its area as the pipeline does (``MeasureConfig.surface``), on its own depth
 and labels.
@@ -57,13 +59,14 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from mirrorstereo.check import InputError
+from mirrorstereo.check import InputError, check_shape
 from mirrorstereo.io import read_npz, write_image, write_npz
 from mirrorstereo.match import Disparity, MatcherConfig, SgmConfig
 from mirrorstereo.recon import (MeasureConfig, max_disparity_px, measure_objects, object_surface, points_from_depth,
                                points_from_pinhole, reconstruct_frame, triangle_areas)
 from mirrorstereo.recon.measure import area_points, block_areas
 from mirrorstereo.recon.traced import left_rays, points_on_rays
+from mirrorstereo.rectify import rectification_maps
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.runtime.remap import RemapRectifier
@@ -71,7 +74,7 @@ from mirrorstereo.segment import WatershedConfig, match_objects, segment_objects
 from mirrorstereo.sim.random_scene import random_object_scene
 from mirrorstereo.sim.render import RenderOptions, render
 from mirrorstereo.sim.scene import SceneSpec
-from mirrorstereo.sim.truth import traced_rectified_truth
+from mirrorstereo.sim.truth import rig_rectified_truth
 
 KINDS = ("sphere", "box", "cylinder")
 QUANTITIES = ("distance", "area", "volume")
@@ -273,7 +276,8 @@ def _relative(estimate, truth) -> dict[str, float]:
 
 
 def true_objects(rig: RigSpec, scene, calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray],
-                 data_mask: np.ndarray, measure: MeasureConfig = MeasureConfig()):
+                 data_mask: np.ndarray, measure: MeasureConfig = MeasureConfig(),
+                 left_maps: tuple[np.ndarray, np.ndarray] | None = None):
     """The truth of a scene in the rectified left view and the measurements of its objects.
 
     Args:
@@ -281,19 +285,23 @@ def true_objects(rig: RigSpec, scene, calib: RigCalibration, pose: tuple[np.ndar
         calib, pose: the calibration and the left camera's pose in the world.
         data_mask: (h, w) bool, where the rectified view has data (outside it the ids are -1).
         measure: the measurement settings (those of the estimate).
+        left_maps: the left view's rectification maps (raw-frame px, ``RemapRectifier.left``); None: those of
+            ``calib`` (:func:`~mirrorstereo.rectify.rectification_maps`).
 
     Returns:
-        (truth, ids, wall, objects): the :class:`~mirrorstereo.sim.truth.RectifiedTruth` traced along the
-        rectified rays; (h, w) int32 object ids (-1 outside ``data_mask`` or where nothing is hit, 0 the
-        background); (h, w) float32 depth of the background alone (the wall, the scene without its
-        objects), mm; {id: :class:`~mirrorstereo.recon.ObjectMeasurement`} of every object, its volume
-        closed against that wall.
+        (truth, ids, wall, objects): the :class:`~mirrorstereo.sim.truth.RectifiedTruth` traced along the rig's
+        ray of each rectified pixel (:func:`~mirrorstereo.sim.truth.rig_rectified_truth`); (h, w) int32 object
+        ids (-1 outside ``data_mask`` or where nothing is hit, 0 the background); (h, w) float32 depth of the
+        background alone (the wall, the scene without its objects), mm; {id:
+        :class:`~mirrorstereo.recon.ObjectMeasurement`} of every object, its volume closed against that wall.
     """
-    shape = data_mask.shape
-    truth = traced_rectified_truth(rig, scene, calib, pose, shape)
+    if left_maps is None:
+        left_maps = rectification_maps(calib)[0]
+    truth = rig_rectified_truth(rig, scene, calib, pose, left_maps)
+    check_shape(truth.depth_mm, data_mask.shape, "data_mask (the rectified view)")
     ids = np.where(data_mask, truth.object_id, -1).astype(np.int32)
-    wall = traced_rectified_truth(rig, replace(scene, objects=tuple(o for o in scene.objects if o.background)),
-                                  calib, pose, shape).depth_mm
+    wall = rig_rectified_truth(rig, replace(scene, objects=tuple(o for o in scene.objects if o.background)),
+                               calib, pose, left_maps).depth_mm
     P = calib.left.P_rect
     objects = {m.label: m for m in measure_objects(truth.points_mm, np.maximum(ids, 0), (P[0, 0], P[1, 1]), wall,
                                                    measure)}
@@ -335,7 +343,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     results = {model: reconstruct_frame(frame.image, calib, matcher, rectifier, rig, depth_model=model,
                                         segmentation=segmentation, measure=measure) for model in depth_models}
     first = results[depth_models[0]]
-    truth, ids, wall, true = true_objects(rig, scene, calib, pose, first.labels >= 0, measure)
+    truth, ids, wall, true = true_objects(rig, scene, calib, pose, first.labels >= 0, measure, rectifier.left)
     true_labels = np.maximum(ids, 0)
     P = calib.left.P_rect
     focal = (P[0, 0], P[1, 1])
@@ -345,7 +353,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
                                                     points if area is None else area)}
 
     depth = first.object_depth_mm  # the objects' own depth (no refinement here; checked both ways)
-    model = first.depth_model  # places the estimate's points; the truth's lie on the pinhole rays it traced
+    model = first.depth_model  # places the estimate's points (and the true depth of the budget's rows)
     points = points_from_depth(depth, calib, model)
     true_on_measured = np.where(np.isfinite(depth), truth.depth_mm, np.nan).astype(np.float32)
     # each surface once: the measured and true-wall rows share one, the slope table the true-labels row's
@@ -354,13 +362,13 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
     background = first.background_depth_mm
     variants = {  # (measurements, labelled by the truth's ids)
         "measured": (by_label(points, first.labels, background, surfaces["measured"]), False),
-        "true_depth": (by_label(points_from_depth(true_on_measured, calib), first.labels, background,
-                                area_points(true_on_measured, first.labels, calib, measure)), False),
+        "true_depth": (by_label(points_from_depth(true_on_measured, calib, model), first.labels, background,
+                                area_points(true_on_measured, first.labels, calib, measure, model)), False),
         "true_labels": (by_label(points, true_labels, background, surfaces["true_labels"]), True),
         "true_wall": (by_label(points, first.labels, wall, surfaces["measured"]), False),
         # the true depth through the estimate's own path (points_from_depth; the area on the points
-        # themselves, not on a surface): 0 unless rays disagree
-        "all_true": (by_label(points_from_depth(truth.depth_mm, calib), true_labels, wall, None), True),
+        # themselves, not on a surface): 0 unless the model's rays and the rig's disagree
+        "all_true": (by_label(points_from_depth(truth.depth_mm, calib, model), true_labels, wall, None), True),
     }
     by_slope = _area_by_slope(truth.points_mm, points if surfaces["true_labels"] is None else surfaces["true_labels"],
                               true_labels, focal, measure, {tid: t.area_mm2 for tid, t in true.items()})

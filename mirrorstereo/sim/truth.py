@@ -5,8 +5,10 @@ compare, the true world points are carried into the calibrated left camera's fra
 (``left_camera_pose`` in ``mirrorstereo.calib.accuracy``, estimated from the calibration boards, whose true
 corners the simulator knows), rotated into the rectified frame, and sampled with the same rectification maps
 as the images (nearest neighbour, so object boundaries stay sharp): :func:`rectified_truth`. Measurements
-that difference neighbouring points (a triangulated area) need each point on its own rectified ray instead:
-:func:`traced_rectified_truth` ray-traces the scene along the calibrated model's rays.
+that difference neighbouring points (a triangulated area) need each point on its own ray instead:
+:func:`rig_rectified_truth` ray-traces the scene along the ray the rig itself has for each rectified pixel (what
+the pixel shows), :func:`traced_rectified_truth` along the calibrated model's pinhole rays (the scene as the
+calibration sees it).
 
 This lives in ``sim`` (it needs only ``rig`` and the ray tracer) so that the training-pair generator
 (:mod:`mirrorstereo.sim.rig_pairs`) and ``eval`` share the one formula.
@@ -21,7 +23,7 @@ import numpy as np
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.depth import disparity_pinhole
 from mirrorstereo.rig.spec import RigSpec
-from mirrorstereo.sim.raytrace import scene_frame
+from mirrorstereo.sim.raytrace import scene_frame, trace_camera_rays
 from mirrorstereo.sim.render import trace_scene
 from mirrorstereo.sim.scene import SceneSpec, compile_scene
 
@@ -75,6 +77,29 @@ def rectified_truth(points_world_mm: np.ndarray, object_id: np.ndarray, calib: R
     return RectifiedTruth(rect.astype(np.float32), depth.astype(np.float32), disparity.astype(np.float32), ids)
 
 
+def _traced_truth(rig: RigSpec, scene: SceneSpec, calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray],
+                  origins: np.ndarray, directions: np.ndarray, shape: tuple[int, int]) -> RectifiedTruth:
+    """The scene traced along one world ray per rectified pixel (origins, directions (h * w, 3), world mm;
+    NaN directions: no ray), its points carried into the rectified left frame by ``pose``."""
+    R, t = pose
+    primitives = compile_scene(scene, *scene_frame(rig))
+    has_ray = np.isfinite(directions).all(axis=1)
+    hit = np.full(len(directions), np.inf)
+    index = np.full(len(directions), -1, np.int64)
+    hit[has_ray], index[has_ray] = trace_scene(primitives, np.ascontiguousarray(origins[has_ray]),
+                                               np.ascontiguousarray(directions[has_ray]))
+    ids = np.array([p.object_id for p in primitives] + [-1])[index].reshape(shape)
+    missed = ~np.isfinite(hit.reshape(shape))
+    world = origins + directions * np.where(np.isfinite(hit), hit, np.nan)[:, None]
+    points = ((world @ R.T + t) @ calib.left.R_rect.T).reshape(*shape, 3)
+    points[missed] = np.nan
+    ids[missed] = -1
+    depth = points[..., 2]
+    disparity = disparity_pinhole(depth, calib.focal_px, calib.baseline_mm) - calib.disparity_offset_px
+    return RectifiedTruth(points.astype(np.float32), depth.astype(np.float32), disparity.astype(np.float32),
+                          ids.astype(np.int16))
+
+
 def traced_rectified_truth(rig: RigSpec, scene: SceneSpec, calib: RigCalibration,
                            pose: tuple[np.ndarray, np.ndarray], shape: tuple[int, int]) -> RectifiedTruth:
     """The scene ray-traced along the rectified left view's own pinhole rays (no mirrors).
@@ -84,7 +109,9 @@ def traced_rectified_truth(rig: RigSpec, scene: SceneSpec, calib: RigCalibration
     its own ray (``points_from_depth``); measurements that difference neighbouring points (triangulated
     area) need truth on the same rays: on development seeds 100-103 the triangulated area of the resampled
     truth moved by -7 to +14 % (median 6 %) against this one. The calibrated model's rays are placed in the
-    world by ``pose``, so this is the truth *as the calibration sees the scene*.
+    world by ``pose``, so this is the truth *as the calibration sees the scene*; a convex mirror's view has
+    no single centre, and where the calibration's pinhole misplaces a pixel's ray the truth draws the scene
+    off where the image shows it (:func:`rig_rectified_truth`).
 
     Args:
         rig: the physical rig (its scene frame places the scene).
@@ -103,14 +130,40 @@ def traced_rectified_truth(rig: RigSpec, scene: SceneSpec, calib: RigCalibration
     directions = rays @ (R.T @ calib.left.R_rect.T).T  # rectified -> world directions
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     origins = np.broadcast_to(-R.T @ t, directions.shape).copy()
-    primitives = compile_scene(scene, *scene_frame(rig))
-    hit, index = trace_scene(primitives, origins, directions)
-    ids = np.array([p.object_id for p in primitives] + [-1])[index].reshape(shape)
-    missed = ~np.isfinite(hit.reshape(shape))
-    points = (((origins + directions * hit[:, None]) @ R.T + t) @ calib.left.R_rect.T).reshape(*shape, 3)
-    points[missed] = np.nan
-    ids[missed] = -1
-    depth = points[..., 2]
-    disparity = disparity_pinhole(depth, calib.focal_px, calib.baseline_mm) - calib.disparity_offset_px
-    return RectifiedTruth(points.astype(np.float32), depth.astype(np.float32), disparity.astype(np.float32),
-                          ids.astype(np.int16))
+    return _traced_truth(rig, scene, calib, pose, origins, directions, shape)
+
+
+def rig_rectified_truth(rig: RigSpec, scene: SceneSpec, calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray],
+                        left_maps: tuple[np.ndarray, np.ndarray]) -> RectifiedTruth:
+    """The scene ray-traced along the rig's own ray of each rectified left pixel: the camera's ray through the
+    raw-frame position the rectification maps give the pixel, reflected off its mirror (what the pixel shows).
+
+    The rendered view is the rig's, and so is the rectified image the matcher and the watershed see; the
+    calibrated pinhole of :func:`traced_rectified_truth` approximates the rig's rays and draws each object up
+    to about a pixel off where the view shows it (rendered scenes of ``objects-check``, seeds 200-299: its
+    object tops 0.7 px below the pinhole truth's in the upper half of the view, 0.1 px above in the lower
+    half). Against this truth the watershed's labels score a mean IoU of 0.985 instead of 0.974 there, and
+    the object pixels' median depth error falls from 0.14 to 0.13 %. Each point is the rig's hit on the true
+    surface, carried into the rectified left frame by ``pose``, so its area triangulates the surface itself.
+
+    Args:
+        rig: the physical rig (camera, mirrors, scene frame).
+        scene: the scene.
+        calib: the calibration whose rectified left view is the target (``left.R_rect``, f and B).
+        pose: (R, t), X_left = R X_world + t (mm).
+        left_maps: (map_x, map_y) (h, w) float raw-frame px of the left view (``rectification_maps``);
+            pixels outside the frame have no ray.
+
+    Returns:
+        :class:`RectifiedTruth` of (h, w); ``object_id`` -1 where there is no ray or it hits nothing.
+    """
+    map_x, map_y = (np.asarray(m, np.float64) for m in left_maps)
+    if map_x.shape != map_y.shape or map_x.ndim != 2:
+        raise ValueError(f"left_maps: expected two (h, w) arrays, got {map_x.shape} and {map_y.shape}")
+    width, height = rig.camera.resolution
+    inside = ((map_x >= 0) & (map_x <= width - 1) & (map_y >= 0) & (map_y <= height - 1)).reshape(-1)
+    origins = np.full((map_x.size, 3), np.nan)
+    directions = np.full((map_x.size, 3), np.nan)
+    uv = np.stack([map_x.reshape(-1)[inside], map_y.reshape(-1)[inside]], axis=-1)
+    origins[inside], directions[inside], *_ = trace_camera_rays(rig, uv)
+    return _traced_truth(rig, scene, calib, pose, origins, directions, map_x.shape)

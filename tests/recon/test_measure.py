@@ -222,7 +222,7 @@ def test_measure_handles_no_objects_and_tiny_ones():
 # ------------------------------------------------------------------------------------------------
 # Rendered scenes: a sphere, a box and a cylinder 300-800 mm from the mirrors in front of a textured wall,
 # through the default rig, with the calibration made by the calibrate stage (not the simulator's truth),
-# against the truth ray-traced along the rectified view's own rays (mirrorstereo.eval.objects).
+# against the truth ray-traced along the rig's own ray of each rectified pixel (mirrorstereo.eval.objects).
 
 def _setup():
     return calibrated_chain("default", fit_rig=True)  # the views' calibration is the same with or without the fit
@@ -243,7 +243,12 @@ def test_rendered_objects_depth_distance_area_volume():
     pinhole = {q: np.abs([r.errors["pinhole"][q] for r in rows]) for q in ("distance", "area", "volume")}
     pinhole["depth"] = np.abs([r.depth["pinhole"] for r in rows])
     for r in rows:  # the error budget's all-true row is the truth through the estimate's own path
-        assert max(abs(e) for e in r.budget["all_true"].values()) < 1e-4, r.budget["all_true"]
+        # the truth lies on the rig's own rays, the pinhole model puts the same depths on its own: volume (depth
+        # alone) exact, the centroid within 0.06 %, the area within 1.1 % here (seeds 200-299: 0.4 % median, 2 %
+        # worst); before the truth was traced along the rig's rays, the pinhole's own, all three < 1e-4
+        assert abs(r.budget["all_true"]["volume"]) < 1e-4, r.budget["all_true"]
+        assert abs(r.budget["all_true"]["distance"]) < 1e-3, r.budget["all_true"]
+        assert abs(r.budget["all_true"]["area"]) < 0.02, r.budget["all_true"]
         assert r.budget["measured"] == r.errors["pinhole"]
         # the area by slope splits the true-labels row: shares of the true area and errors both add up
         bands = r.area_by_slope.values()
@@ -275,7 +280,8 @@ def test_rendered_objects_depth_distance_area_volume():
     # a secant (SurfaceConfig.secant_px 6): area 1.9 %, worst 6.2 %; with the curvature test at the secant's
     # inner point (better on 600 held-out and development objects, worse on these two seeds): 3.5 %, worst
     # 7.1 %. The bounds are those figures with margin, so a regression shows (the area's fail on the measured
-    # points: 6.9 %, 26.8 %; without the secant 10.4 %).
+    # points: 6.9 %, 26.8 %; without the secant 10.4 %). Against the truth traced along the rig's own rays
+    # (what each pixel shows, not the calibrated pinhole's rays): area 2.6 %, worst 6.2 %; volume 1.2 %, 6.6 %.
     assert np.median(pinhole["volume"]) <= 0.04 and pinhole["volume"].max() <= 0.12, pinhole["volume"]
     assert np.median(pinhole["area"]) <= 0.04 and pinhole["area"].max() <= 0.095, pinhole["area"]
     # the paper's formula, side by side (seeds 0-9: depth 29-64 % too near, median 55 %): no reading of
@@ -296,7 +302,8 @@ def test_rendered_objects_depth_distance_area_volume():
     # 4.9 %, area 3.5 %, 19/30; seeds 0 and 1: distance worst 0.4 %, volume 1.3 %, worst 4.5 %, area 7.3 %,
     # worst 29.9 %. With the surface (recon.surface): seeds 0 and 1 area 2.9 %, worst 10.0 %, volume 1.4 %,
     # worst 4.5 %, distance worst 0.4 %; with its rim through a secant, area 1.9 %, worst 7.3 % (3.0 %, 7.0 %
-    # with the curvature test at the secant's inner point).
+    # with the curvature test at the secant's inner point); against the rig's rays: area 2.9 %, worst 7.2 %,
+    # volume 1.2 %, worst 1.8 %, distance worst 0.26 %, depth worst 0.20 %.
     traced = {q: np.abs([r.errors["traced"][q] for r in rows]) for q in ("distance", "area", "volume")}
     traced["depth"] = np.abs([r.depth["traced"] for r in rows])
     assert traced["depth"].max() <= 0.005, traced["depth"]

@@ -366,8 +366,9 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     assert all(0 <= r["area_truth_jump"] < 10 for r in rows)
     mean_iou = float(out.split("segmentation: mean IoU ")[1].split()[0])
     assert mean_iou == pytest.approx(np.mean([r["iou"] for r in rows]), abs=5e-4) and mean_iou > 0.85
-    for r in rows:
-        assert max(abs(e) for e in r["budget"]["all_true"].values()) < 1e-4
+    for r in rows:  # the truth on the rig's rays, the true depth on the pinhole's (see tests/recon/test_measure.py)
+        assert abs(r["budget"]["all_true"]["volume"]) < 1e-4 and abs(r["budget"]["all_true"]["distance"]) < 1e-3
+        assert abs(r["budget"]["all_true"]["area"]) < 0.02
         assert abs(r["budget"]["measured"]["distance"]) < 0.05
     # a picture for exactly the objects whose area or volume is more than 5 % off
     off = {f"seed1-{r['kind']}.png" for r in rows

@@ -74,7 +74,7 @@ from mirrorstereo.segment import WatershedConfig, match_objects, segment_objects
 from mirrorstereo.sim.random_scene import random_object_scene
 from mirrorstereo.sim.render import RenderOptions, render
 from mirrorstereo.sim.scene import SceneSpec
-from mirrorstereo.sim.truth import rig_rectified_truth
+from mirrorstereo.sim.truth import rig_pixel_rays, rig_rectified_truth
 
 KINDS = ("sphere", "box", "cylinder")
 QUANTITIES = ("distance", "area", "volume")
@@ -297,11 +297,12 @@ def true_objects(rig: RigSpec, scene, calib: RigCalibration, pose: tuple[np.ndar
     """
     if left_maps is None:
         left_maps = rectification_maps(calib)[0]
-    truth = rig_rectified_truth(rig, scene, calib, pose, left_maps)
+    rays = rig_pixel_rays(rig, left_maps)  # the scene and its wall alone along the same rays
+    truth = rig_rectified_truth(rig, scene, calib, pose, left_maps, rays)
     check_shape(truth.depth_mm, data_mask.shape, "data_mask (the rectified view)")
     ids = np.where(data_mask, truth.object_id, -1).astype(np.int32)
     wall = rig_rectified_truth(rig, replace(scene, objects=tuple(o for o in scene.objects if o.background)),
-                               calib, pose, left_maps).depth_mm
+                               calib, pose, left_maps, rays).depth_mm
     P = calib.left.P_rect
     objects = {m.label: m for m in measure_objects(truth.points_mm, np.maximum(ids, 0), (P[0, 0], P[1, 1]), wall,
                                                    measure)}

@@ -133,10 +133,49 @@ def traced_rectified_truth(rig: RigSpec, scene: SceneSpec, calib: RigCalibration
     return _traced_truth(rig, scene, calib, pose, origins, directions, shape)
 
 
+def rig_pixel_rays(rig: RigSpec, left_maps: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The rig's own ray of each rectified left pixel: the camera's ray through the raw-frame position the
+    rectification maps give the pixel, reflected off the mirror it hits.
+
+    Args:
+        rig: the physical rig (camera and mirrors).
+        left_maps: (map_x, map_y) (h, w) float raw-frame px of the left view (``rectification_maps``); pixels
+            whose position lies outside the frame have no ray.
+
+    Returns:
+        (origins, directions): (h * w, 3) float64 each, world mm: the ray's start on the mirror and its unit
+        direction, row-major; NaN where there is no ray (outside the frame, or the camera ray misses both
+        mirrors).
+
+    Example:
+        >>> from mirrorstereo.config import resolve_config
+        >>> from mirrorstereo.rig.spec import load_rig
+        >>> rig = load_rig(resolve_config("default", "rig"))
+        >>> map_x = np.array([[100.0, 101.0], [-1.0, 100.5]], np.float32)        # -1: outside the frame
+        >>> map_y = np.array([[240.0, 240.0], [-1.0, 241.0]], np.float32)
+        >>> origins, directions = rig_pixel_rays(rig, (map_x, map_y))
+        >>> origins.shape, bool(np.isnan(directions[2]).all())
+        ((4, 3), True)
+        >>> np.round(np.linalg.norm(directions[[0, 1, 3]], axis=1), 6).tolist()
+        [1.0, 1.0, 1.0]
+    """
+    map_x, map_y = (np.asarray(m, np.float64) for m in left_maps)
+    if map_x.shape != map_y.shape or map_x.ndim != 2:
+        raise ValueError(f"left_maps: expected two (h, w) arrays, got {map_x.shape} and {map_y.shape}")
+    width, height = rig.camera.resolution
+    inside = ((map_x >= 0) & (map_x <= width - 1) & (map_y >= 0) & (map_y <= height - 1)).reshape(-1)
+    origins = np.full((map_x.size, 3), np.nan)
+    directions = np.full((map_x.size, 3), np.nan)
+    uv = np.stack([map_x.reshape(-1)[inside], map_y.reshape(-1)[inside]], axis=-1)
+    origins[inside], directions[inside], *_ = trace_camera_rays(rig, uv)
+    return origins, directions
+
+
 def rig_rectified_truth(rig: RigSpec, scene: SceneSpec, calib: RigCalibration, pose: tuple[np.ndarray, np.ndarray],
-                        left_maps: tuple[np.ndarray, np.ndarray]) -> RectifiedTruth:
-    """The scene ray-traced along the rig's own ray of each rectified left pixel: the camera's ray through the
-    raw-frame position the rectification maps give the pixel, reflected off its mirror (what the pixel shows).
+                        left_maps: tuple[np.ndarray, np.ndarray],
+                        rays: tuple[np.ndarray, np.ndarray] | None = None) -> RectifiedTruth:
+    """The scene ray-traced along the rig's own ray of each rectified left pixel (:func:`rig_pixel_rays`): what
+    the pixel shows.
 
     The rendered view is the rig's, and so is the rectified image the matcher and the watershed see; the
     calibrated pinhole of :func:`traced_rectified_truth` approximates the rig's rays and draws each object up
@@ -151,19 +190,30 @@ def rig_rectified_truth(rig: RigSpec, scene: SceneSpec, calib: RigCalibration, p
         scene: the scene.
         calib: the calibration whose rectified left view is the target (``left.R_rect``, f and B).
         pose: (R, t), X_left = R X_world + t (mm).
-        left_maps: (map_x, map_y) (h, w) float raw-frame px of the left view (``rectification_maps``);
-            pixels outside the frame have no ray.
+        left_maps: (map_x, map_y) (h, w) float raw-frame px of the left view (``rectification_maps``).
+        rays: :func:`rig_pixel_rays` of ``rig`` and ``left_maps``, to trace several scenes along the same rays;
+            None: computed here.
 
     Returns:
         :class:`RectifiedTruth` of (h, w); ``object_id`` -1 where there is no ray or it hits nothing.
+
+    Example:
+        >>> from mirrorstereo.config import resolve_config
+        >>> from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
+        >>> from mirrorstereo.rig.spec import load_rig
+        >>> from mirrorstereo.sim.scene import PrimitiveSpec
+        >>> rig = load_rig(resolve_config("default", "rig"))
+        >>> wall = SceneSpec(name="wall", objects=(PrimitiveSpec("plane", (0.0, 0.0, 950.0), background=True),))
+        >>> K = np.array([[500.0, 0, 1], [0, 500, 0.5], [0, 0, 1]])
+        >>> view = ViewCalibration(1, K, np.zeros(5), np.eye(3), np.hstack([K, np.zeros((3, 1))]))
+        >>> calib = RigCalibration((640, 480), (3, 2), view, view, np.eye(3), [-100.0, 0, 0], np.eye(4))
+        >>> v, u = np.mgrid[0:2, 0:3].astype(np.float32)                 # six raw pixels of the left half
+        >>> truth = rig_rectified_truth(rig, wall, calib, (np.eye(3), np.zeros(3)), (100 + u, 240 + v))
+        >>> truth.object_id.tolist()                                      # the wall (a background: id 0)
+        [[0, 0, 0], [0, 0, 0]]
+        >>> origin, frame_R = scene_frame(rig)                           # its points 950 mm into the scene
+        >>> np.round(((truth.points_mm.reshape(-1, 3) - origin) @ frame_R)[:, 2], 1).tolist()
+        [950.0, 950.0, 950.0, 950.0, 950.0, 950.0]
     """
-    map_x, map_y = (np.asarray(m, np.float64) for m in left_maps)
-    if map_x.shape != map_y.shape or map_x.ndim != 2:
-        raise ValueError(f"left_maps: expected two (h, w) arrays, got {map_x.shape} and {map_y.shape}")
-    width, height = rig.camera.resolution
-    inside = ((map_x >= 0) & (map_x <= width - 1) & (map_y >= 0) & (map_y <= height - 1)).reshape(-1)
-    origins = np.full((map_x.size, 3), np.nan)
-    directions = np.full((map_x.size, 3), np.nan)
-    uv = np.stack([map_x.reshape(-1)[inside], map_y.reshape(-1)[inside]], axis=-1)
-    origins[inside], directions[inside], *_ = trace_camera_rays(rig, uv)
-    return _traced_truth(rig, scene, calib, pose, origins, directions, map_x.shape)
+    origins, directions = rig_pixel_rays(rig, left_maps) if rays is None else rays
+    return _traced_truth(rig, scene, calib, pose, origins, directions, np.shape(left_maps[0]))

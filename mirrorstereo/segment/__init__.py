@@ -11,6 +11,7 @@ from mirrorstereo.segment.watershed import (
     WatershedConfig,
     segment_objects,
     segmentation_for,
+    shading_invariant,
     view_data_mask,
 )
 
@@ -26,5 +27,6 @@ __all__ = [
     "refit_background_surface",
     "segment_objects",
     "segmentation_for",
+    "shading_invariant",
     "view_data_mask",
 ]

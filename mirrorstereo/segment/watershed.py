@@ -122,6 +122,14 @@ class WatershedConfig:
             for 19 ms less a frame, but stops short of the cut: test seed 3's cylinder +5.4 %, held-out
             volumes 294, the main job's 289 of 300.
         grabcut_margin_px: the box GrabCut works in: the object's label widened by this, px.
+        shading_invariant_holes: GrabCut's colour models see a face in shadow as unlike the lit object: a box's
+            dark side face that only the left view sees (matcher holes) went to the wall, and the volume with
+            it. With this, GrabCut runs a second time on :func:`shading_invariant` of the view, and each object
+            also takes the pixels without a measured disparity that this second cut gives it and the first
+            left to the background. Main job (``objects-check --bundle``, traced, labels re-segmented from
+            saved arrays), development seeds 100-199 / held-out 200-299: volumes within 5 % 296 -> 299 /
+            296 -> 298 of 300, areas 206 -> 211 / 230 -> 229; the second cut alone, replacing the first: volumes
+            299 / 297, areas 200 / 212. It costs a second GrabCut per object.
         refit_order: order (1, 2 or 3) of the background surface refitted, after labelling, on the pixels
             labelled background (:func:`~mirrorstereo.segment.background.refit_background_surface`);
             the returned ``background`` is that surface. 3: on development seeds 100-109 the volumes
@@ -147,6 +155,7 @@ class WatershedConfig:
     occlusion_ramp_px: int = 0
     grabcut_iterations: int = 4
     grabcut_margin_px: int = 15
+    shading_invariant_holes: bool = True
 
     def __post_init__(self) -> None:
         if self.background_order not in (1, 2):
@@ -339,6 +348,36 @@ def _lines_by_colour(left_bgr: np.ndarray, markers: np.ndarray, lines: np.ndarra
     return np.where(to_object, beside, grown).astype(np.int32)
 
 
+def shading_invariant(bgr: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 image in which a surface's shading moves its colour little: its blue and red shares
+    of the channel sum (stretched) and its intensity at half contrast.
+
+    A face in shadow keeps its chromaticity and loses intensity; halving the intensity's contrast keeps some
+    of the edges it carries (the chromaticity alone moved the labels' outlines: areas within 5 % 206 -> 175 of
+    300, development seeds).
+
+    Args:
+        bgr: (H, W, 3) uint8 BGR image.
+
+    Example:
+        >>> lit = np.full((1, 1, 3), (60, 200, 230), np.uint8)                 # a yellowish face (BGR)
+        >>> shadow = (lit * 0.45).astype(np.uint8)                             # the same face in shadow
+        >>> wall = np.full((1, 1, 3), (110, 100, 120), np.uint8)               # a pinkish grey wall
+        >>> far = lambda a, b: float(np.abs(a.astype(int) - b.astype(int)).max())
+        >>> far(shadow, lit), far(shadow, wall)                         # in BGR the shadow is nearer the wall
+        (127.0, 83.0)
+        >>> far(*map(shading_invariant, (shadow, lit))), far(*map(shading_invariant, (shadow, wall)))
+        (45.0, 79.0)
+    """
+    check_shape(bgr, ("H", "W", 3), "bgr")
+    x = bgr.astype(np.float32) + 1.0
+    total = x.sum(axis=-1)
+    # a channel's share is 1/3 on grey; 382.5 s - 40 maps [0, 0.77] onto [-40, 255]: grey at 87.5
+    blue, red = (np.clip(382.5 * x[..., c] / total - 40.0, 0, 255) for c in (0, 2))
+    intensity = total / 6.0 + 64.0  # mean / 2 + 64: [64, 192]
+    return np.dstack([blue, red, intensity]).astype(np.uint8)
+
+
 def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.ndarray, near_px: np.ndarray,
                       config: WatershedConfig) -> np.ndarray:
     """(H, W) int32 labels with each object's label refined by GrabCut (``cv2.grabCut``) in a box around it.
@@ -487,7 +526,11 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
     labels = np.where(markers >= _WS_FIRST_OBJECT, markers - (_WS_FIRST_OBJECT - 1), BACKGROUND)
     labels = np.where(data, labels, NO_DATA).astype(np.int32)
     if difference is None and config.grabcut_iterations > 0:
-        labels = _refine_by_colour(left_bgr, labels, measured, near, config)
+        watershed_labels = labels
+        labels = _refine_by_colour(left_bgr, watershed_labels, measured, near, config)
+        if config.shading_invariant_holes:  # see WatershedConfig: a face in shadow, only the left view sees
+            shaded = _refine_by_colour(shading_invariant(left_bgr), watershed_labels, measured, near, config)
+            labels = np.where((labels == BACKGROUND) & (shaded > 0) & ~measured, shaded, labels).astype(np.int32)
     surface = refit_background_surface(surface, disparity.disparity_px, measured & (labels == BACKGROUND),
                                        order=config.refit_order, inlier_px=config.inlier_px)
     return Segmentation(labels, n_objects, surface, residual)

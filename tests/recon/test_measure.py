@@ -351,6 +351,28 @@ def test_the_main_jobs_objects_are_measured_on_pixels_both_passes_confirm(tmp_pa
     _traced_arrays_replay_the_checks_areas(tmp_path, rows)
 
 
+def test_the_main_jobs_labels_keep_a_dark_face_only_the_left_view_sees():
+    # Development seed 120's box: its side face in shadow, which only the left view sees, has no measured
+    # disparity, and GrabCut's colours gave it to the wall (volume -6.5 % with objects-check's calibration,
+    # -4.1 % with this one). The second cut on the shading-invariant image
+    # (WatershedConfig.shading_invariant_holes) gives those holes back to the box: -1.5 % here.
+    from mirrorstereo.eval.objects import scene_object_errors
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+    from mirrorstereo.segment import WatershedConfig, segmentation_for
+
+    rig, calib, pose, maps, rectifier = _setup()
+    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
+    volume = {}
+    for invariant in (False, True):
+        segmentation = segmentation_for(matcher, WatershedConfig(shading_invariant_holes=invariant))
+        rows = scene_object_errors(120, rig, calib, pose, rectifier, matcher, depth_models=("traced",),
+                                   segmentation=segmentation)
+        volume[invariant] = {r.kind: r.errors["traced"]["volume"] for r in rows}
+    assert volume[False]["box"] < -0.035, volume  # the face lost
+    assert abs(volume[True]["box"]) <= 0.025, volume
+    assert max(abs(v) for v in volume[True].values()) <= 0.05, volume
+
+
 def _traced_arrays_replay_the_checks_areas(folder, rows):
     """The traced model's points lie on its rays, which the arrays' folder keeps once (left_rays.npz)."""
     from mirrorstereo.check import InputError

@@ -249,6 +249,41 @@ def test_grabcut_gives_an_object_its_shaded_side_face_and_not_the_wall():
     np.testing.assert_array_equal(_refine_by_colour(image, labels, measured, np.zeros_like(near), WatershedConfig()),
                                   labels)
 
+
+def _shadowed_side_face(seed):
+    """A lit olive box face (columns 40-89) with its side face at 60 % of its brightness (columns 34-39) on
+    a mottled pink wall, the colours of held-out seed 245; the band the box hides from the right view, the side
+    face and the limb are matcher holes (columns 16-41), as the occlusion geometry makes them."""
+    rng = np.random.default_rng(seed)
+    wall = np.array([146, 146, 188]) * (1 + 0.2 * _smooth_noise(rng, (H, W)))[..., None]  # BGR
+    face = np.array([81, 119, 126]) * (1.4 + 0.2 * _smooth_noise(rng, (H, W)))[..., None]
+    image = wall.copy()
+    image[20:70, 40:90] = face[20:70, 40:90]
+    image[20:70, 34:40] = 0.6 * face[20:70, 34:40]
+    image = np.clip(image + rng.normal(0, 1, image.shape), 0, 255).astype(np.uint8)
+    disparity = np.full((H, W), 12.0, np.float32)
+    disparity[20:70, 40:90] = 30.0
+    valid = np.ones((H, W), bool)
+    valid[20:70, 16:42] = False  # 18 px of band (30 - 12), the side face, 2 px of limb
+    return image, Disparity(disparity, valid)
+
+
+def test_the_shading_invariant_cut_gives_a_box_its_face_in_shadow():
+    # In the view's colours the shadowed face lies nearer the wall than the lit face, and GrabCut gives it to
+    # the wall; in its chromaticity it is the box's. Over eight seeded scenes the second cut
+    # (shading_invariant_holes) must bring the face back in most, and never take any wall.
+    taken = {False: 0, True: 0}
+    for seed in range(8):
+        image, disparity = _shadowed_side_face(seed)
+        for invariant in (False, True):
+            labels = segment_objects(image, disparity, WatershedConfig(shading_invariant_holes=invariant)).labels
+            side = (labels[20:70, 34:40] == 1).mean()
+            taken[invariant] += int(side > 0.9)
+            wall = np.ones((H, W), bool)
+            wall[20:70, 34:90] = False
+            assert not (labels[wall] > 0).any(), (seed, invariant)
+    assert taken[False] <= 2 and taken[True] >= 6, taken
+
 # ------------------------------------------------------------------------------------------------
 # Rendered scenes through the default rig and its calibration (made by the calibrate stage).
 

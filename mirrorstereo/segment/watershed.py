@@ -364,8 +364,10 @@ def shading_invariant(bgr: np.ndarray) -> np.ndarray:
     some of the edges it carries (the chromaticity alone moved the labels' outlines: areas within 5 % 206 ->
     175 of 300, development seeds, when it replaced the view in the first cut). The shares are stretched
     twice as much as the view's 8 bits would need ([0.22, 0.55] onto [0, 255]): a shadowed side face and the
-    wall beside it differ by 0.05 in their blue share (held-out seed 245's box), which half that stretch left
-    within the wall's own mottling (see :class:`WatershedConfig`'s ``shading_invariant_holes``).
+    wall beside it differ by 0.05 in their blue share (held-out seed 245's box). With half that stretch and
+    half the intensity's contrast such a face came back in 1 of the 8 seeded scenes of
+    ``tests/segment/test_watershed.py``, with these in 6 (the figures: :class:`WatershedConfig`'s
+    ``shading_invariant_holes``).
 
     Args:
         bgr: (H, W, 3) uint8 BGR image.

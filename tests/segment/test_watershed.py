@@ -269,18 +269,17 @@ def _shadowed_side_face(seed):
 
 
 def test_the_shading_invariant_cut_gives_a_box_its_face_in_shadow():
-    # In the view's colours the shadowed face lies nearer the wall than the lit face, and GrabCut gives it to
-    # the wall; in its chromaticity it is the box's. Over eight seeded scenes the second cut
-    # (shading_invariant_holes) must bring the face back in most, and never take any wall.
+    # GrabCut on the view's colours gives the shadowed face to the mottled wall; in chromaticity it is the
+    # box's. Over eight seeded scenes the second cut (shading_invariant_holes) must bring the face back in
+    # most, and neither cut may take any wall.
+    wall = np.ones((H, W), bool)
+    wall[20:70, 34:90] = False
     taken = {False: 0, True: 0}
     for seed in range(8):
         image, disparity = _shadowed_side_face(seed)
         for invariant in (False, True):
             labels = segment_objects(image, disparity, WatershedConfig(shading_invariant_holes=invariant)).labels
-            side = (labels[20:70, 34:40] == 1).mean()
-            taken[invariant] += int(side > 0.9)
-            wall = np.ones((H, W), bool)
-            wall[20:70, 34:90] = False
+            taken[invariant] += int((labels[20:70, 34:40] == 1).mean() > 0.9)
             assert not (labels[wall] > 0).any(), (seed, invariant)
     assert taken[False] <= 2 and taken[True] >= 6, taken
 

@@ -137,7 +137,12 @@ class WatershedConfig:
             24, volumes 30 of 30), mean IoU 0.9862 -> 0.9868 (130-199) and 0.9856 -> 0.9863 (held-out), the others
             within 0.0001. Re-segmented from saved arrays 100-199, each change alone
             left the volumes at 299 (areas 206 -> 209 and 207); the two together were first seen on the held-out
-            arrays, then confirmed on 100-199 (volumes 299 -> 300, areas 206 -> 208).
+            arrays, then confirmed on 100-199 (volumes 299 -> 300, areas 206 -> 208). The second cut then starts
+            the holes as probably object (``_refine_by_colour``'s ``holes_probable``), so that a wide face in
+            shadow does not teach the wall's colour model its colours: seeds 0-9 / 100-129 / 130-199 / 200-299 /
+            300-399 (a fresh set, whose failures suggested it), areas 24 -> 24 / 58 -> 59 / 150 -> 150 / 230 -> 231 /
+            201 -> 203, volumes 30 / 90 / 210 / 299 / 295 -> 296 (300-399: worst 22.9 -> 14.9 %, seed 355's box
+            -22.9 -> -6.9 %, 322's -11.5 % within), mean IoU within 0.0003 (300-399: 0.9846 -> 0.9852).
         refit_order: order (1, 2 or 3) of the background surface refitted, after labelling, on the pixels
             labelled background (:func:`~mirrorstereo.segment.background.refit_background_surface`);
             the returned ``background`` is that surface. 3: on development seeds 100-109 the volumes
@@ -392,7 +397,7 @@ def shading_invariant(bgr: np.ndarray) -> np.ndarray:
 
 
 def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.ndarray, near_px: np.ndarray,
-                      config: WatershedConfig) -> np.ndarray:
+                      config: WatershedConfig, holes_probable: bool = False) -> np.ndarray:
     """(H, W) int32 labels with each object's label refined by GrabCut (``cv2.grabCut``) in a box around it.
 
     Per object, in its label's bounding box widened by ``grabcut_margin_px``: sure object is the label
@@ -407,6 +412,12 @@ def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.nda
     reaches over a side face turned away from the right view, the face this step is there to recover
     (with it: held-out volumes within 5 % 291 of 300, without 295).
 
+    With ``holes_probable`` the holes start as probably object instead: GrabCut learns its first colour
+    models from the pixels' starting classes, and a wide face in shadow with no disparity (a box's side
+    face, only the left view sees) then taught the wall's model its own colours and stayed with the wall.
+    Started as object, the holes whose colours are the wall's go back to it; the shading-invariant cut
+    runs so (see :class:`WatershedConfig`'s ``shading_invariant_holes``).
+
     Args:
         left_bgr: (H, W, 3) uint8 BGR rectified left view.
         labels: (H, W) int32: -1 no data, 0 background, 1..N objects.
@@ -414,6 +425,7 @@ def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.nda
         near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
         config: uses ``grabcut_iterations``, ``grabcut_margin_px``, ``foreground_erode_px``,
             ``foreground_px``, ``background_px`` and ``seed``.
+        holes_probable: the pixels without a measured disparity in the box start as probably object.
     """
     out = labels.copy()
     height, width = labels.shape
@@ -428,6 +440,8 @@ def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.nda
         mask = np.where(own, cv2.GC_PR_FGD, cv2.GC_PR_BGD).astype(np.uint8)
         mask[wall[box] & ~own] = cv2.GC_BGD
         mask[(out[box] < 0) | ((out[box] > 0) & ~own)] = cv2.GC_BGD
+        if holes_probable:
+            mask[~measured[box] & (mask == cv2.GC_PR_BGD)] = cv2.GC_PR_FGD
         mask[core] = cv2.GC_FGD
         if not core.any() or not (mask == cv2.GC_BGD).any():
             continue
@@ -542,7 +556,8 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
         watershed_labels = labels
         labels = _refine_by_colour(left_bgr, watershed_labels, measured, near, config)
         if config.shading_invariant_holes:  # see WatershedConfig: a face in shadow, only the left view sees
-            shaded = _refine_by_colour(shading_invariant(left_bgr), watershed_labels, measured, near, config)
+            shaded = _refine_by_colour(shading_invariant(left_bgr), watershed_labels, measured, near, config,
+                                       holes_probable=True)
             labels = np.where((labels == BACKGROUND) & (shaded > 0) & ~measured, shaded, labels).astype(np.int32)
     surface = refit_background_surface(surface, disparity.disparity_px, measured & (labels == BACKGROUND),
                                        order=config.refit_order, inlier_px=config.inlier_px)

@@ -416,7 +416,8 @@ def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.nda
     models from the pixels' starting classes, and a wide face in shadow with no disparity (a box's side
     face, only the left view sees) then taught the wall's model its own colours and stayed with the wall.
     Started as object, the holes whose colours are the wall's go back to it; the shading-invariant cut
-    runs so (see :class:`WatershedConfig`'s ``shading_invariant_holes``).
+    runs so (see :class:`WatershedConfig`'s ``shading_invariant_holes``). The box's margin bounds how far a
+    face can reach beyond the label: of a 20 px face, 15 px come back at ``grabcut_margin_px`` 15.
 
     Args:
         left_bgr: (H, W, 3) uint8 BGR rectified left view.

@@ -283,6 +283,33 @@ def test_the_shading_invariant_cut_gives_a_box_its_face_in_shadow():
             assert not (labels[wall] > 0).any(), (seed, invariant)
     assert taken[False] <= 2 and taken[True] >= 6, taken
 
+
+def test_holes_that_start_as_object_let_a_wide_face_in_shadow_back():
+    # A 12 px side face with no disparity, beside 18 px of the band the box hides from the right view: with
+    # the holes starting as wall, GrabCut's first wall model learns the face's colours and keeps it.
+    from mirrorstereo.segment.watershed import _refine_by_colour, shading_invariant
+
+    labels = np.zeros((H, W), np.int32)
+    labels[20:70, 60:110] = 1  # the front face, as the flooding leaves it
+    measured = np.ones((H, W), bool)
+    measured[20:70, 30:62] = False  # band, side face (48-59), limb
+    near = np.where(labels > 0, 18.0, 0.0).astype(np.float32)
+    wall = np.ones((H, W), bool)
+    wall[20:70, 48:110] = False
+    taken = {False: 0, True: 0}
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        image = np.array([146, 146, 188]) * (1 + 0.2 * _smooth_noise(rng, (H, W)))[..., None]  # BGR
+        face = np.array([81, 119, 126]) * (1.4 + 0.2 * _smooth_noise(rng, (H, W)))[..., None]
+        image[20:70, 60:110] = face[20:70, 60:110]
+        image[20:70, 48:60] = 0.6 * face[20:70, 48:60]
+        image = shading_invariant(np.clip(image + rng.normal(0, 1, image.shape), 0, 255).astype(np.uint8))
+        for probable in (False, True):
+            out = _refine_by_colour(image, labels, measured, near, WatershedConfig(), holes_probable=probable)
+            taken[probable] += int((out[20:70, 48:60] == 1).mean() > 0.9)
+            assert np.all(out[20:70, 60:110] == 1) and not (out[wall] > 0).any(), (seed, probable)
+    assert taken[False] <= 2 and taken[True] >= 7, taken
+
 # ------------------------------------------------------------------------------------------------
 # Rendered scenes through the default rig and its calibration (made by the calibrate stage).
 

@@ -250,22 +250,25 @@ def test_grabcut_gives_an_object_its_shaded_side_face_and_not_the_wall():
                                   labels)
 
 
-def _shadowed_side_face(seed):
-    """A lit olive box face (columns 40-89) with its side face at 60 % of its brightness (columns 34-39) on
-    a mottled pink wall, the colours of held-out seed 245; the band the box hides from the right view, the side
-    face and the limb are matcher holes (columns 16-41), as the occlusion geometry makes them."""
+def _shadowed_box(seed, front=(40, 90), side=(34, 40)):
+    """(H, W, 3) uint8: a lit olive box face (rows 20-69, columns ``front``) with its side face at 60 % of its
+    brightness (columns ``side``) on a mottled pink wall, the colours of held-out seed 245."""
     rng = np.random.default_rng(seed)
-    wall = np.array([146, 146, 188]) * (1 + 0.2 * _smooth_noise(rng, (H, W)))[..., None]  # BGR
+    image = np.array([146, 146, 188]) * (1 + 0.2 * _smooth_noise(rng, (H, W)))[..., None]  # BGR
     face = np.array([81, 119, 126]) * (1.4 + 0.2 * _smooth_noise(rng, (H, W)))[..., None]
-    image = wall.copy()
-    image[20:70, 40:90] = face[20:70, 40:90]
-    image[20:70, 34:40] = 0.6 * face[20:70, 34:40]
-    image = np.clip(image + rng.normal(0, 1, image.shape), 0, 255).astype(np.uint8)
+    image[20:70, slice(*front)] = face[20:70, slice(*front)]
+    image[20:70, slice(*side)] = 0.6 * face[20:70, slice(*side)]
+    return np.clip(image + rng.normal(0, 1, image.shape), 0, 255).astype(np.uint8)
+
+
+def _shadowed_side_face(seed):
+    """:func:`_shadowed_box` and its disparity: the band the box hides from the right view, the side face and
+    the limb are matcher holes (columns 16-41), as the occlusion geometry makes them."""
     disparity = np.full((H, W), 12.0, np.float32)
     disparity[20:70, 40:90] = 30.0
     valid = np.ones((H, W), bool)
     valid[20:70, 16:42] = False  # 18 px of band (30 - 12), the side face, 2 px of limb
-    return image, Disparity(disparity, valid)
+    return _shadowed_box(seed), Disparity(disparity, valid)
 
 
 def test_the_shading_invariant_cut_gives_a_box_its_face_in_shadow():
@@ -298,12 +301,7 @@ def test_holes_that_start_as_object_let_a_wide_face_in_shadow_back():
     wall[20:70, 48:110] = False
     taken = {False: 0, True: 0}
     for seed in range(8):
-        rng = np.random.default_rng(seed)
-        image = np.array([146, 146, 188]) * (1 + 0.2 * _smooth_noise(rng, (H, W)))[..., None]  # BGR
-        face = np.array([81, 119, 126]) * (1.4 + 0.2 * _smooth_noise(rng, (H, W)))[..., None]
-        image[20:70, 60:110] = face[20:70, 60:110]
-        image[20:70, 48:60] = 0.6 * face[20:70, 48:60]
-        image = shading_invariant(np.clip(image + rng.normal(0, 1, image.shape), 0, 255).astype(np.uint8))
+        image = shading_invariant(_shadowed_box(seed, front=(60, 110), side=(48, 60)))
         for probable in (False, True):
             out = _refine_by_colour(image, labels, measured, near, WatershedConfig(), holes_probable=probable)
             taken[probable] += int((out[20:70, 48:60] == 1).mean() > 0.9)

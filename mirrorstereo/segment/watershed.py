@@ -143,6 +143,13 @@ class WatershedConfig:
             300-399 (a fresh set, whose failures suggested it), areas 24 -> 24 / 58 -> 59 / 150 -> 150 / 230 -> 231 /
             201 -> 203, volumes 30 / 90 / 210 / 299 / 295 -> 296 (300-399: worst 22.9 -> 14.9 %, seed 355's box
             -22.9 -> -6.9 %, 322's -11.5 % within), mean IoU within 0.0003 (300-399: 0.9846 -> 0.9852).
+        bridge_holes_px: runs of matcher holes in a row at most this long, in a patch of holes the objects'
+            measured pixels enclose, with no depth step across them (:func:`_hole_bridges`), join the sure
+            foreground on their two sides into one object, px (0: no joining). Only which markers form one
+            object changes, not the markers. Fresh seed 399's box, whose face in shadow such runs along its
+            crease cut from its lit front (four labels in a three-object scene): volume -14.9 -> -0.4 %, area
+            -21.7 -> +5.0 %, IoU 0.85 -> 0.99; no other scene of seeds 0-9 and 100-399 changes its labels, with
+            any length from 2 to 30 px: the enclosure decides, the length only bounds a bridge.
         refit_order: order (1, 2 or 3) of the background surface refitted, after labelling, on the pixels
             labelled background (:func:`~mirrorstereo.segment.background.refit_background_surface`);
             the returned ``background`` is that surface. 3: on development seeds 100-109 the volumes
@@ -169,6 +176,7 @@ class WatershedConfig:
     grabcut_iterations: int = 4
     grabcut_margin_px: int = 15
     shading_invariant_holes: bool = True
+    bridge_holes_px: int = 6
 
     def __post_init__(self) -> None:
         if self.background_order not in (1, 2):
@@ -180,7 +188,7 @@ class WatershedConfig:
             raise ValueError(f"background_px ({self.background_px}) must be below foreground_px "
                              f"({self.foreground_px})")
         for name in ("foreground_erode_px", "background_erode_px", "min_object_px", "hole_margin_px",
-                     "occlusion_ramp_px", "grabcut_iterations", "grabcut_margin_px"):
+                     "occlusion_ramp_px", "grabcut_iterations", "grabcut_margin_px", "bridge_holes_px"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {value!r}")
@@ -318,6 +326,43 @@ def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.
     fits = ramped | (right - left - 1 >= band_px)
     columns = np.arange(width)[None, :]
     return bounded & on_background & on_object & fits & (columns - left - 1 < band_px - config.occlusion_margin_px)
+
+
+def _hole_bridges(disparity_px: np.ndarray, measured: np.ndarray, sure_fg: np.ndarray, near_px: np.ndarray,
+                  data: np.ndarray, config: WatershedConfig) -> np.ndarray:
+    """(H, W) bool: matcher holes inside one surface, which join the sure foreground on either side of them.
+
+    A run of holes in a row, at most ``bridge_holes_px`` long, whose two ends are sure foreground with
+    disparities less than ``edge_px`` apart, and which lies in a patch of holes enclosed by the objects: no
+    measured pixel off the objects (nearer the background surface than ``foreground_px``) and no pixel
+    outside the view borders the patch. Such patches lie on a crease or a dark stretch of one object, and
+    the foreground erosion widens each by its radius, enough for a few of them above one another to cut an
+    object's sure foreground in two (a box's face in shadow, split from its lit front). The gap between two
+    objects side by side at one depth is holes too (the right view sees other parts of the wall through
+    it), but the patch runs out onto the wall above and below them.
+
+    Args:
+        disparity_px, measured: (H, W) the matcher's disparity (px) and where it measured one.
+        sure_fg: (H, W) bool sure foreground before the erosion, measured pixels only.
+        near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
+        data: (H, W) bool, where the view has data.
+        config: uses ``bridge_holes_px``, ``edge_px`` and ``foreground_px``.
+    """
+    width = measured.shape[1]
+    left, right = row_neighbours(measured)
+    bounded = ~measured & (left >= 0) & (right < width)
+    ends_fg = row_values(sure_fg, left) & row_values(sure_fg, right)
+    step_px = np.abs(row_values(disparity_px, right) - row_values(disparity_px, left))
+    runs = bounded & ends_fg & (step_px < config.edge_px) & (right - left - 1 <= config.bridge_holes_px)
+    if not runs.any():
+        return runs
+    holes = data & ~measured
+    _, patches = cv2.connectedComponents(holes.astype(np.uint8), connectivity=8)
+    off_objects = (measured & (near_px < config.foreground_px)) | ~data
+    beside = cv2.dilate(off_objects.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    open_patch = np.zeros(int(patches.max()) + 1, bool)
+    open_patch[patches[beside & holes]] = True
+    return runs & ~open_patch[patches]
 
 
 def _difference(left_bgr: np.ndarray, background_bgr: np.ndarray, smooth_px: float) -> np.ndarray:
@@ -517,7 +562,13 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
         # disparity on the background surface still vetoes it (and vice versa)
         sure_fg = data & (difference >= config.difference_foreground) & ~(measured & (near <= config.background_px))
         sure_bg = data & (difference < config.difference_background) & ~(measured & (near >= config.foreground_px))
-    sure_fg = _erode(sure_fg & ~edges, config.foreground_erode_px)
+    sure_fg &= ~edges
+    # sure foreground joined across short runs of holes on one surface: which components form one object
+    joined = None
+    if config.bridge_holes_px > 0:
+        bridges = _hole_bridges(disparity.disparity_px, measured, sure_fg, near, data, config)
+        joined = _erode(sure_fg | bridges, config.foreground_erode_px) if bridges.any() else None
+    sure_fg = _erode(sure_fg, config.foreground_erode_px)
     sure_bg = _erode(sure_bg, config.background_erode_px) | ~data
 
     count, components, stats, _ = cv2.connectedComponentsWithStats(sure_fg.astype(np.uint8), connectivity=8)
@@ -527,11 +578,20 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
     support = np.bincount(components[evidence], minlength=count)
     keep = support >= config.min_object_px
     keep[0] = False
+    kept = np.flatnonzero(keep)
+    group = kept  # the object of each kept component: itself, or the joined component it lies in
+    if joined is not None:
+        _, joined_components = cv2.connectedComponents(joined.astype(np.uint8), connectivity=8)
+        owner = np.zeros(count, np.int32)
+        owner[components.ravel()] = joined_components.ravel()  # sure_fg lies in joined: one value per component
+        group = owner[kept]
+    _, first, which = np.unique(group, return_index=True, return_inverse=True)
+    rank = np.argsort(np.argsort(first))  # objects numbered in the order of their first component
     new_id = np.zeros(count, np.int32)
-    new_id[keep] = np.arange(_WS_FIRST_OBJECT, _WS_FIRST_OBJECT + int(keep.sum()))
+    new_id[kept] = _WS_FIRST_OBJECT + rank[which]
     markers = np.where(sure_bg, _WS_BACKGROUND, _WS_UNKNOWN).astype(np.int32)
     markers = np.where(new_id[components] > 0, new_id[components], markers).astype(np.int32)
-    n_objects = int(keep.sum())
+    n_objects = int(first.size)
     if n_objects == 0:
         surface = refit_background_surface(surface, disparity.disparity_px, measured, order=config.refit_order,
                                            inlier_px=config.inlier_px)

@@ -161,7 +161,7 @@ def test_match_objects_is_one_to_one_and_counts_false_positives():
 @pytest.mark.parametrize("field, value", [("background_order", 3), ("foreground_px", 0.5),
                                           ("min_object_px", -1), ("smooth_px", -1.0), ("refit_order", 4),
                                           ("occlusion_margin_px", -1.0), ("grabcut_iterations", -1),
-                                          ("grabcut_margin_px", 1.5)])
+                                          ("grabcut_margin_px", 1.5), ("bridge_holes_px", -1)])
 def test_config_rejects_values_that_cannot_work(field, value):
     with pytest.raises(ValueError, match=field):
         WatershedConfig(**{field: value})
@@ -307,6 +307,47 @@ def test_holes_that_start_as_object_let_a_wide_face_in_shadow_back():
             taken[probable] += int((out[20:70, 48:60] == 1).mean() > 0.9)
             assert np.all(out[20:70, 60:110] == 1) and not (out[wall] > 0).any(), (seed, probable)
     assert taken[False] <= 2 and taken[True] >= 7, taken
+
+def _creased_box(seed):
+    """A box seen over its crease: a side face in shadow whose disparity rises 25 -> 30 px (columns 20-49) and
+    a lit front face at 30 px (columns 50-89), rows 20-69, on a textured wall; the matcher left a 4 px run of
+    holes across the crease every fourth row, each enclosed by the box's measured pixels."""
+    image, disparity = _wall(seed)
+    cols = np.arange(20, 50, dtype=np.float32)
+    _paint(image, disparity, slice(20, 70), slice(20, 50), (60, 80, 40), 25.0 + 5.0 * (cols - 20) / 30)
+    _paint(image, disparity, slice(20, 70), slice(50, 90), (110, 150, 70), 30.0)
+    valid = np.ones((H, W), bool)
+    valid[22:68:4, 48:52] = False
+    return image, Disparity(disparity, valid)
+
+
+def test_short_enclosed_holes_across_a_crease_do_not_split_an_object():
+    # The 2 px foreground erosion widens each run of holes to 5 rows: stacked every fourth row they cut the
+    # sure foreground in two, and without the bridges the box becomes two objects (fresh seed 399's box).
+    truth = np.zeros((H, W), int)
+    truth[20:70, 20:90] = 1
+    for seed in range(3):
+        image, disparity = _creased_box(seed)
+        assert segment_objects(image, disparity, WatershedConfig(bridge_holes_px=0)).count == 2
+        seg = segment_objects(image, disparity)
+        assert seg.count == 1 and match_objects(seg.labels, truth).mean_iou > 0.95, seed
+
+
+def test_a_gap_of_holes_between_two_objects_at_one_depth_is_no_bridge():
+    # Two boxes side by side at one depth, 4 px apart: the right view sees other parts of the wall through the
+    # gap, so it is holes from top to bottom, as short as a crease's runs; but the holes run out onto the
+    # wall above and below the boxes, and the boxes stay two.
+    truth = np.zeros((H, W), int)
+    truth[20:70, 20:48], truth[20:70, 52:90] = 1, 2
+    for seed in range(3):
+        image, disparity = _wall(seed)
+        _paint(image, disparity, slice(20, 70), slice(20, 48), (60, 80, 40), 30.0)
+        _paint(image, disparity, slice(20, 70), slice(52, 90), (110, 150, 70), 30.0)
+        valid = np.ones((H, W), bool)
+        valid[20:70, 48:52] = False
+        seg = segment_objects(image, Disparity(disparity, valid))
+        assert seg.count == 2 and match_objects(seg.labels, truth).iou.min() > 0.9, seed
+
 
 # ------------------------------------------------------------------------------------------------
 # Rendered scenes through the default rig and its calibration (made by the calibrate stage).

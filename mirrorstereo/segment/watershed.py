@@ -360,7 +360,7 @@ def _hole_bridges(disparity_px: np.ndarray, measured: np.ndarray, sure_fg: np.nd
 
     Args:
         disparity_px, measured: (H, W) the matcher's disparity (px) and where it measured one.
-        sure_fg: (H, W) bool sure foreground before the erosion, measured pixels only.
+        sure_fg: (H, W) bool sure foreground before the erosion.
         near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
         data: (H, W) bool, where the view has data.
         config: uses ``bridge_holes_px``, ``edge_px`` and ``foreground_px``.

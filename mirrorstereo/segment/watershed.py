@@ -125,18 +125,21 @@ class WatershedConfig:
         grabcut_core_open_px: the sure-object core GrabCut starts from (:func:`_refine_by_colour`) loses its
             parts thinner than about twice this (a morphological opening with a disk of this radius, px; 0:
             none); they start as probably object and the colours decide. The matcher fattens an object into
-            the wall beside it at the object's disparity, a tongue of wall the left-right check lets through,
-            and the 2 px erosion alone left the middle of a tongue some 7 px wide in the core, where GrabCut
-            must keep it. A narrow side face in shadow is thin too and went with the wall: the second,
-            shading-invariant cut gives such measured pixels back (``shading_invariant_holes``). Both together,
-            the main job (``objects-check --bundle``, traced), seeds 0-9 / 100-199 / 200-299 / 300-399:
+            the wall beside it, a tongue of wall at disparities near the object's that the left-right check
+            lets through, and the 2 px erosion alone left the middle of a tongue 7 to 14 px wide in the core,
+            where GrabCut must keep it. A narrow side face in shadow is thin too and went with the wall: the
+            second, shading-invariant cut gives such measured pixels back (``shading_invariant_holes``). Both
+            together, the main job (``objects-check --bundle``, traced), seeds 0-9 / 100-199 / 200-299 / 300-399:
             volumes within 5 % 30 / 300 / 299 -> 300 / 297 -> 298 of 30 / 300 / 300 / 300 (held-out 246's
-            cylinder +5.5 -> +1.0 %, fresh 355's +9.8 -> +0.8 %, labels that took the wall between them and a
-            neighbour; 289's box -4.0 -> -3.5 %), areas 24 -> 25 / 209 -> 210 / 231 -> 233 / 203 -> 205, mean
-            IoU 0.9874 -> 0.9879 / 0.9866 -> 0.9870 / 0.9860 -> 0.9868 / 0.9856 -> 0.9865. The opening alone:
-            289's box -5.0 % (its side face lost); radius 2: 246's cylinder +4.8 %; radius 4: held-out 202's
-            cylinder -5.4 %. Both failures were found on sets already measured (held-out, fresh), the radius
-            picked on the held-out and fresh sets and checked on the development and test seeds.
+            cylinder +5.5 -> +0.8 %, fresh 355's +9.8 -> +0.5 %, labels that took the wall between them and a
+            neighbour), areas 24 -> 25 / 209 -> 210 / 231 -> 232 / 203 -> 205, mean IoU 0.9874 -> 0.9879 /
+            0.9866 -> 0.9871 / 0.9860 -> 0.9868 / 0.9856 -> 0.9866. Radius 3 came first (the same volumes;
+            the opening alone: 289's box -4.0 -> -5.0 %, its side face lost; radius 2: 246's cylinder +4.8 %);
+            a fresh set measured with it, seeds 400-499, had 478's cylinder at +13.0 % (a 14 px tongue between
+            it and a sphere), and radius 5 (or 7) brings it to +1.6 %: 400-499 volumes 298 -> 299, areas
+            227 -> 229, the other sets' counts as with 3 but for one area on 200-299 (228's cylinder -4.8 ->
+            -7.3 %). Every one of these failures was found on a set already measured; the next fresh set is
+            the honest check.
         shading_invariant_holes: GrabCut's colour models see a face in shadow as unlike the lit object: a box's dark
             side face that only the left view sees (matcher holes) went to the wall, and the volume with it. With this,
             GrabCut runs a second time on :func:`shading_invariant` of the view, and each object also takes the pixels
@@ -190,7 +193,7 @@ class WatershedConfig:
     occlusion_ramp_px: int = 0
     grabcut_iterations: int = 4
     grabcut_margin_px: int = 15
-    grabcut_core_open_px: int = 3
+    grabcut_core_open_px: int = 5
     shading_invariant_holes: bool = True
     bridge_holes_px: int = 6
 

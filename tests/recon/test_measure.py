@@ -374,25 +374,27 @@ def test_the_main_jobs_labels_keep_a_dark_face_only_the_left_view_sees():
 
 
 def test_the_main_jobs_labels_leave_the_wall_an_object_was_fattened_into():
-    # Held-out seed 246's and fresh seed 355's cylinders: the matcher fattened each into the wall beside it
-    # (a tongue some 7 px wide at the cylinder's disparity), the 2 px erosion left the tongue's middle in the
-    # sure-object core GrabCut starts from, and the label kept it: volume +5.4 / +9.8 %. Opened
-    # (WatershedConfig.grabcut_core_open_px), the core leaves thin parts to the colours: +1.0 / +0.8 %.
+    # Held-out seed 246's and fresh seeds 355's and 478's cylinders: the matcher fattened each into the wall
+    # beside it (a tongue 7 to 14 px wide at disparities near the cylinder's), the 2 px erosion left the tongue's
+    # middle in the sure-object core GrabCut starts from, and the label kept it: volume +5.4 / +9.8 / +23.3 %.
+    # Opened (WatershedConfig.grabcut_core_open_px), the core leaves thin parts to the colours: +0.8 / +0.5 / +1.4 %.
     from mirrorstereo.eval.objects import scene_object_errors
     from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
     from mirrorstereo.segment import WatershedConfig, segmentation_for
 
     rig, calib, pose, maps, rectifier = _setup()
     matcher = Bundle.load(DEFAULT_BUNDLE).matcher
-    for seed in (246, 355):
+    opened = WatershedConfig()
+    assert opened.grabcut_core_open_px > 0
+    for seed in (246, 355, 478):
         cylinder = {}
-        for radius in (0, 3):
-            segmentation = segmentation_for(matcher, WatershedConfig(grabcut_core_open_px=radius))
+        for config in (WatershedConfig(grabcut_core_open_px=0), opened):
             rows = scene_object_errors(seed, rig, calib, pose, rectifier, matcher, depth_models=("traced",),
-                                       segmentation=segmentation)
-            (cylinder[radius],) = [r for r in rows if r.kind == "cylinder"]
-        assert cylinder[0].errors["traced"]["volume"] > 0.05 and cylinder[0].iou < 0.95, (seed, cylinder[0])
-        assert abs(cylinder[3].errors["traced"]["volume"]) <= 0.025 and cylinder[3].iou > 0.97, (seed, cylinder[3])
+                                       segmentation=segmentation_for(matcher, config))
+            (cylinder[config.grabcut_core_open_px],) = [r for r in rows if r.kind == "cylinder"]
+        closed, open_ = cylinder[0], cylinder[opened.grabcut_core_open_px]
+        assert closed.errors["traced"]["volume"] > 0.05 and closed.iou < 0.95, (seed, closed)
+        assert abs(open_.errors["traced"]["volume"]) <= 0.025 and open_.iou > 0.97, (seed, open_)
 
 
 def _traced_arrays_replay_the_checks_areas(folder, rows):

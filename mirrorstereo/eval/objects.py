@@ -41,7 +41,8 @@ model the left view's rays once per folder, :data:`RAYS_FILE`, about 8 MB), and
 :func:`replay_areas` measures every saved object's area again with another surface
 (:func:`~mirrorstereo.recon.object_surface` settings, or any function of the depth and labels), or on the
 labels of other watershed settings, without rendering or matching again: a surface variant over 300 objects
-in about 45 s, a segmentation variant in about a minute, against about six minutes for the check itself.
+in about 45 s, a segmentation variant in about a minute, against two to six minutes for the check itself
+(machines differ).
 
 ``mirrorstereo objects-check --seeds 100-129`` prints the tables; the regression test of
 ``tests/recon/test_measure.py`` runs the same code on seeds 0 and 1.

@@ -161,7 +161,8 @@ def test_match_objects_is_one_to_one_and_counts_false_positives():
 @pytest.mark.parametrize("field, value", [("background_order", 3), ("foreground_px", 0.5),
                                           ("min_object_px", -1), ("smooth_px", -1.0), ("refit_order", 4),
                                           ("occlusion_margin_px", -1.0), ("grabcut_iterations", -1),
-                                          ("grabcut_margin_px", 1.5), ("bridge_holes_px", -1)])
+                                          ("grabcut_margin_px", 1.5), ("grabcut_core_open_px", -1),
+                                          ("bridge_holes_px", -1)])
 def test_config_rejects_values_that_cannot_work(field, value):
     with pytest.raises(ValueError, match=field):
         WatershedConfig(**{field: value})
@@ -307,6 +308,7 @@ def test_holes_that_start_as_object_let_a_wide_face_in_shadow_back():
             taken[probable] += int((out[20:70, 48:60] == 1).mean() > 0.9)
             assert np.all(out[20:70, 60:110] == 1) and not (out[wall] > 0).any(), (seed, probable)
     assert taken[False] <= 2 and taken[True] >= 7, taken
+
 
 def _creased_box(seed):
     """A box seen over its crease: a side face in shadow whose disparity rises 25 -> 30 px (columns 20-49) and

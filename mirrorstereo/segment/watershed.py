@@ -310,7 +310,7 @@ def _fill_holes(disparity_px: np.ndarray, measured: np.ndarray, background_px: n
 
 
 def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.ndarray,
-                    config: WatershedConfig) -> np.ndarray:
+                    config: WatershedConfig, neighbours: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(H, W) bool: matcher holes that the occlusion geometry puts on the background.
 
     Left x matches right x - d, so an object at left columns [a, b] with disparity d_o covers right
@@ -329,9 +329,11 @@ def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.
         disparity_px, measured: (H, W) the matcher's disparity (px) and where it measured one.
         near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
         config: uses ``foreground_px``, ``occlusion_margin_px`` and ``occlusion_ramp_px``.
+        neighbours: ``row_neighbours(measured)`` if the caller has it already.
     """
     width = measured.shape[1]
-    left, right = row_neighbours(measured)  # the nearest measured pixel on each side (-1 / width: none)
+    # the nearest measured pixel on each side (-1 / width: none)
+    left, right = row_neighbours(measured) if neighbours is None else neighbours
     bounded = ~measured & (left >= 0) & (right < width)
     on_background = row_values(near_px, left) < config.foreground_px
     on_object = row_values(near_px, right) >= config.foreground_px
@@ -349,7 +351,8 @@ def _occlusion_band(disparity_px: np.ndarray, measured: np.ndarray, near_px: np.
 
 
 def _hole_bridges(disparity_px: np.ndarray, measured: np.ndarray, sure_fg: np.ndarray, near_px: np.ndarray,
-                  data: np.ndarray, config: WatershedConfig) -> np.ndarray:
+                  data: np.ndarray, config: WatershedConfig,
+                  neighbours: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(H, W) bool: matcher holes inside one surface, which join the sure foreground on either side of them.
 
     A run of holes in a row, at most ``bridge_holes_px`` long, whose two ends are sure foreground with
@@ -367,9 +370,10 @@ def _hole_bridges(disparity_px: np.ndarray, measured: np.ndarray, sure_fg: np.nd
         near_px: (H, W) float, how far each pixel stands in front of the background surface, px.
         data: (H, W) bool, where the view has data.
         config: uses ``bridge_holes_px``, ``edge_px`` and ``foreground_px``.
+        neighbours: ``row_neighbours(measured)`` if the caller has it already.
     """
     width = measured.shape[1]
-    left, right = row_neighbours(measured)
+    left, right = row_neighbours(measured) if neighbours is None else neighbours
     bounded = ~measured & (left >= 0) & (right < width)
     ends_fg = row_values(sure_fg, left) & row_values(sure_fg, right)
     step_px = np.abs(row_values(disparity_px, right) - row_values(disparity_px, left))
@@ -571,6 +575,7 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
     near = np.nan_to_num(residual, nan=0.0)
 
     edges = _depth_edges(disparity.disparity_px, measured, config.edge_px)
+    neighbours = row_neighbours(measured)  # the occlusion band's and the hole bridges' row runs
     if difference is None:
         # A filled hole never seeds an object: between two objects it takes the farther one's disparity
         # though it may be background. Nor does it seed background next to an object: an object's own
@@ -579,7 +584,7 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
         beside = cv2.dilate(sure_fg.astype(np.uint8), _disk(config.hole_margin_px)).astype(bool)
         sure_bg = data & (near <= config.background_px) & (measured | ~beside)
         if config.occlusion_band:
-            sure_bg |= data & _occlusion_band(disparity.disparity_px, measured, near, config)
+            sure_bg |= data & _occlusion_band(disparity.disparity_px, measured, near, config, neighbours)
     else:
         # the empty rig shows where something new stands, even where matching failed; a measured
         # disparity on the background surface still vetoes it (and vice versa)
@@ -589,7 +594,7 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
     # sure foreground joined across short runs of holes on one surface: which components form one object
     joined = None
     if config.bridge_holes_px > 0:
-        bridges = _hole_bridges(disparity.disparity_px, measured, sure_fg, near, data, config)
+        bridges = _hole_bridges(disparity.disparity_px, measured, sure_fg, near, data, config, neighbours)
         joined = _erode(sure_fg | bridges, config.foreground_erode_px) if bridges.any() else None
     sure_fg = _erode(sure_fg, config.foreground_erode_px)
     sure_bg = _erode(sure_bg, config.background_erode_px) | ~data

@@ -161,6 +161,22 @@ class WatershedConfig:
             it), areas 24 -> 24 / 58 -> 59 / 150 -> 150 / 230 -> 231 / 201 -> 203, volumes 30 / 90 / 210 / 299 / 295 ->
             296 (300-399: worst 22.9 -> 14.9 %, seed 355's box -22.9 -> -6.9 %, 322's -11.5 % within), mean IoU within
             0.0003 (300-399: 0.9846 -> 0.9852).
+        shading_invariant_in_front_px: the second cut (``shading_invariant_holes``) also gives each object the
+            measured pixels it takes that stand at least ``foreground_px`` in front of the background, wherever
+            the first cut and the watershed left them, in 8-connected pieces of at least this many pixels (0:
+            none). A box's or a cylinder's face in shadow is measured in speckles there, too thin for sure
+            foreground, and the flooding stopped at the crease to it. The tongues of wall the matcher fattens an
+            object into stand in front too, but the shading-invariant image shows the wall's colours there and
+            the cut leaves them (``grabcut_core_open_px``'s scenes stay within 2.5 %). The pieces' size keeps
+            single pixels and short runs along the outline out: every such piece, 1 to 9 px, moved test seed
+            0's box outward (two-pass SGM, traced: area +8.8 -> +9.8 %). Main job, labels re-segmented from
+            saved arrays, seeds 0-9 / 100-199 / 200-299 / 300-399 / 400-499 / 500-599: volumes within 5 % 30 /
+            300 / 300 / 298 -> 300 / 299 / 297 -> 299 (fresh 329's and 355's boxes -7.0 / -6.4 -> -4.8 / -1.7
+            %, 571's box and cylinder -7.4 / -7.9 -> -1.9 / -1.3 %), areas 25 / 210 -> 211 / 232 / 205 / 229 /
+            210 (571's box +0.1 -> +16.8 %, whose truth counts a face seen almost edge-on: +24 % with the true
+            labels; 517's sphere -5.7 -> -4.1 %), mean IoU 0.9879 / 0.9871 -> 0.9873 / 0.9868 -> 0.9871 /
+            0.9866 -> 0.9869 / 0.9868 -> 0.9869 / 0.9864 -> 0.9869. Pieces of any size (1 px): the same
+            volumes, areas 25 / 211 / 230 / 204 / 231 / 211; of at least 20 px: 25 / 210 / 232 / 205 / 229 / 210.
         bridge_holes_px: runs of matcher holes in a row at most this long, in a patch of holes the objects'
             measured pixels enclose, with no depth step across them (:func:`_hole_bridges`), join the sure
             foreground on their two sides into one object, px (0: no joining). Only which markers form one
@@ -195,6 +211,7 @@ class WatershedConfig:
     grabcut_margin_px: int = 15
     grabcut_core_open_px: int = 5
     shading_invariant_holes: bool = True
+    shading_invariant_in_front_px: int = 10
     bridge_holes_px: int = 6
 
     def __post_init__(self) -> None:
@@ -208,7 +225,7 @@ class WatershedConfig:
                              f"({self.foreground_px})")
         for name in ("foreground_erode_px", "background_erode_px", "min_object_px", "hole_margin_px",
                      "occlusion_ramp_px", "grabcut_iterations", "grabcut_margin_px", "grabcut_core_open_px",
-                     "bridge_holes_px"):
+                     "shading_invariant_in_front_px", "bridge_holes_px"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {value!r}")
@@ -465,6 +482,14 @@ def shading_invariant(bgr: np.ndarray) -> np.ndarray:
     return np.dstack([blue, red, intensity]).astype(np.uint8)
 
 
+def _pieces_of_at_least(mask: np.ndarray, min_px: int) -> np.ndarray:
+    """(H, W) bool: the 8-connected pieces of ``mask`` (H, W) bool with at least ``min_px`` pixels."""
+    count, pieces, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_px
+    keep[0] = False
+    return keep[pieces]
+
+
 def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.ndarray, near_px: np.ndarray,
                       config: WatershedConfig, holes_probable: bool = False) -> np.ndarray:
     """(H, W) int32 labels with each object's label refined by GrabCut (``cv2.grabCut``) in a box around it.
@@ -648,8 +673,13 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
             shaded = _refine_by_colour(shading_invariant(left_bgr), watershed_labels, measured, near, config,
                                        holes_probable=True)
             # it gives back holes, and the measured pixels of the object's own watershed label that the first
-            # cut, free to judge a thin part by its colours (grabcut_core_open_px), left to the wall
-            given = (labels == BACKGROUND) & (shaded > 0) & (~measured | (watershed_labels == shaded))
+            # cut, free to judge a thin part by its colours (grabcut_core_open_px), left to the wall, and
+            # (shading_invariant_in_front_px) those standing in front of the background
+            taken = (labels == BACKGROUND) & (shaded > 0)
+            given = taken & (~measured | (watershed_labels == shaded))
+            if config.shading_invariant_in_front_px > 0:
+                given |= _pieces_of_at_least(taken & ~given & (near >= config.foreground_px),
+                                             config.shading_invariant_in_front_px)
             labels = np.where(given, shaded, labels).astype(np.int32)
     surface = refit_background_surface(surface, disparity.disparity_px, measured & (labels == BACKGROUND),
                                        order=config.refit_order, inlier_px=config.inlier_px)

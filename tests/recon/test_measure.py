@@ -397,6 +397,31 @@ def test_the_main_jobs_labels_leave_the_wall_an_object_was_fattened_into():
         assert abs(open_.errors["traced"]["volume"]) <= 0.025 and open_.iou > 0.97, (seed, open_)
 
 
+def test_the_main_jobs_labels_take_a_face_in_shadow_measured_in_speckles():
+    # Fresh seed 571's box and cylinder: each has a face in shadow the matcher measured in speckles, in front of
+    # the wall but too thin for sure foreground, and outside the watershed's label, so neither cut gave it back:
+    # volume -7.4 / -8.0 %. The shading-invariant cut takes such pixels
+    # (WatershedConfig.shading_invariant_in_front_px): -1.9 / -1.3 % here.
+    from mirrorstereo.eval.objects import scene_object_errors
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+    from mirrorstereo.segment import WatershedConfig, segmentation_for
+
+    rig, calib, pose, maps, rectifier = _setup()
+    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
+    assert WatershedConfig().shading_invariant_in_front_px > 0
+    rows = {}
+    for in_front in (False, True):
+        config = WatershedConfig() if in_front else WatershedConfig(shading_invariant_in_front_px=0)
+        segmentation = segmentation_for(matcher, config)
+        rows[in_front] = {r.kind: r for r in scene_object_errors(571, rig, calib, pose, rectifier, matcher,
+                                                                 depth_models=("traced",), segmentation=segmentation)}
+    for kind in ("box", "cylinder"):
+        assert rows[False][kind].errors["traced"]["volume"] < -0.06, rows[False][kind]
+        assert abs(rows[True][kind].errors["traced"]["volume"]) <= 0.025, rows[True][kind]
+        assert rows[True][kind].iou > rows[False][kind].iou + 0.04, (rows[False][kind], rows[True][kind])
+    assert max(abs(r.errors["traced"]["volume"]) for r in rows[True].values()) <= 0.05, rows[True]
+
+
 def _traced_arrays_replay_the_checks_areas(folder, rows):
     """The traced model's points lie on its rays, which the arrays' folder keeps once (left_rays.npz)."""
     from mirrorstereo.check import InputError

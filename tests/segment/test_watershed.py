@@ -162,7 +162,7 @@ def test_match_objects_is_one_to_one_and_counts_false_positives():
                                           ("min_object_px", -1), ("smooth_px", -1.0), ("refit_order", 4),
                                           ("occlusion_margin_px", -1.0), ("grabcut_iterations", -1),
                                           ("grabcut_margin_px", 1.5), ("grabcut_core_open_px", -1),
-                                          ("bridge_holes_px", -1)])
+                                          ("shading_invariant_in_front_px", 2.5), ("bridge_holes_px", -1)])
 def test_config_rejects_values_that_cannot_work(field, value):
     with pytest.raises(ValueError, match=field):
         WatershedConfig(**{field: value})

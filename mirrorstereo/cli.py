@@ -364,8 +364,8 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
 
     from mirrorstereo.calib.simulated import simulated_calibration
     from mirrorstereo.config import resolve_config
-    from mirrorstereo.eval.objects import (band_what_if_table, budget_table, conditioning_table, objects_matcher,
-                                           rows_to_json, scene_object_errors, slope_table)
+    from mirrorstereo.eval.objects import (band_what_if_table, budget_table, conditioning_table, model_table,
+                                           objects_matcher, rows_to_json, scene_object_errors, slope_table)
     from mirrorstereo.io.atomic import atomic_write_text
     from mirrorstereo.match import SgmConfig
     from mirrorstereo.rectify import rectification_maps
@@ -385,10 +385,11 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     _check_depth_range(args.board_depth, "--board-depth")
     if args.bundle and args.half_pixel:
         raise InputError("--half-pixel: the bundle's matcher has its own settings; give one or the other")
+    models = tuple(dict.fromkeys(args.depth_model))  # each once, in the order given
     bundle = Bundle.load(args.bundle) if args.bundle else None
     rig = _load_rig(args.rig)
     sim = simulated_calibration(rig, boards=args.boards, seed=args.board_seed, depth_range_mm=args.board_depth,
-                                fit_rig=args.depth_model == "traced")
+                                fit_rig="traced" in args.depth_model)
     rectifier = RemapRectifier(*rectification_maps(sim.calib), frame_size=sim.calib.frame_size)
     if bundle is None:
         matcher = objects_matcher(sim.calib, args.matcher, SgmConfig(half_pixel_pass=args.half_pixel))
@@ -403,7 +404,7 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     for scene in tqdm(scenes, desc="scenes", unit="scene", disable=args.no_progress):
         try:
             rows += scene_object_errors(scene, rig, sim.calib, sim.pose, rectifier, matcher,
-                                        depth_models=(args.depth_model,), pictures=args.pictures, arrays=args.arrays,
+                                        depth_models=models, pictures=args.pictures, arrays=args.arrays,
                                         noise_sigma=args.noise)
         except PlacementError as err:  # a seed whose objects do not fit the views: the others still count
             tqdm.write(f"warning: {err}; seed skipped", file=sys.stderr)
@@ -414,8 +415,11 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     skip_note = f" ({len(skipped)} seeds skipped: {', '.join(map(str, skipped))})" if skipped else ""
     print(f"{len(rows)} objects in {len(scenes) - len(skipped)} scenes{skip_note}, "
           f"matcher {name} (0..{matcher.max_disparity_px} px), "
-          f"depth model {args.depth_model}, sensor noise {args.noise:g} grey levels: median |error|, objects within "
-          f"5 %, worst")
+          f"depth model{'s' if len(models) > 1 else ''} {', '.join(models)}, sensor noise {args.noise:g} grey levels")
+    if len(models) > 1:
+        print("the depth models side by side, all objects: median |error|, objects within the bound, worst")
+        print(model_table(rows))
+    print(f"the error budget ({models[0]}): median |error|, objects within 5 %, worst")
     print(budget_table(rows))
     print("area with the true labels, by the true surface's slope under each 2x2 block (cut: the truth's depth "
           "jumps): mean share of the true area, and the error the estimate's blocks there add, median (mean abs)")
@@ -641,8 +645,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bundle", default=None,
                    help="measure with this bundle's matcher and range instead (the main job's: "
                         "mirrorstereo/models/default); a full-resolution bundle of the same rig")
-    p.add_argument("--depth-model", choices=["pinhole", "traced"], default="pinhole",
-                   help="the depth model measured (traced: calibrate with a rig fit too)")
+    p.add_argument("--depth-model", choices=["pinhole", "traced", "mirror"], nargs="+", default=["pinhole"],
+                   help="the depth model measured (traced: calibrate with a rig fit too; mirror: the paper's "
+                        "formula); several: side by side, the error budget on the first")
     p.add_argument("--boards", type=_positive_int, default=20, help="calibration boards (default 20, as the demo)")
     p.add_argument("--board-seed", type=int, default=1, help="seed of the calibration boards' poses (default 1)")
     p.add_argument("--board-depth", type=float, nargs=2, metavar=("NEAR", "FAR"), default=None,

@@ -394,6 +394,39 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     assert exit_info.value.code == 2 and "no seeds in '3-1'" in capsys.readouterr().err
 
 
+def test_objects_check_puts_the_depth_models_side_by_side(tmp_path, capsys, monkeypatch):
+    import json
+
+    from mirrorstereo.calib.simulated import SimulatedCalibration
+    from tests.conftest import calibrated_chain
+
+    _, calib, pose, _, _ = calibrated_chain("default")
+    asked = []
+
+    def calibration(rig, **kwargs):
+        asked.append(kwargs["fit_rig"])
+        return SimulatedCalibration(calib, pose, tmp_path / "unused.yaml")
+
+    monkeypatch.setattr("mirrorstereo.calib.simulated.simulated_calibration", calibration)
+    code, out, err = run(capsys, "objects-check", "--seeds", "1", "--no-progress", "--depth-model", "pinhole",
+                         "mirror", "pinhole", "--json", tmp_path / "o.json")
+    assert code == 0, err
+    assert asked == [False]  # no rig fit without the traced model
+    assert "depth models pinhole, mirror," in out and "the error budget (pinhole)" in out
+    table = out.split("the depth models side by side")[1].split("the error budget")[0]
+    cells = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
+             for line in table.splitlines() if line.startswith("| ") and "---" not in line}
+    assert set(cells) == {"depth model", "pinhole", "mirror"}, table
+    # the paper's formula puts every object far too near (tests/recon/test_measure.py), the pinhole model not
+    rows = json.loads((tmp_path / "o.json").read_text())
+    assert all(r["errors"]["mirror"]["distance"] < -0.25 and abs(r["errors"]["pinhole"]["distance"]) < 0.05
+               for r in rows)
+    assert cells["pinhole"][1].split(", ")[1] == "3/3" and cells["mirror"][1].split(", ")[1] == "0/3", table
+    assert cells["mirror"][0].endswith(" 0/3"), table  # object depth within 1 %
+    # the budget is the first model's: its measured row is that model's error
+    assert all(r["budget"]["measured"] == r["errors"]["pinhole"] for r in rows)
+
+
 def test_objects_check_renders_with_the_noise_asked_for(tmp_path, capsys, monkeypatch):
     from mirrorstereo.calib.simulated import SimulatedCalibration
     from mirrorstereo.eval import objects

@@ -111,7 +111,7 @@ class ObjectErrors:
         seed: the scene's seed.
         kind: ``sphere``, ``box`` or ``cylinder``.
         distance_mm: true centroid distance, mm.
-        depth: per depth model (``pinhole``, ``mirror``): median |Z / Z_true - 1| over the object's pixels
+        depth: per depth model (``pinhole``, ``mirror``, ``traced``): median |Z / Z_true - 1| over the object's pixels
             with both depths.
         errors: per depth model: {quantity: error} for ``distance``, ``area``, ``volume``.
         budget: per variant of :data:`VARIANTS`: {quantity: error}, on the first depth model.
@@ -325,7 +325,7 @@ def scene_object_errors(seed: int | SceneSpec, rig: RigSpec, calib: RigCalibrati
         rig: the physical rig; calib, pose: its calibration and the left camera's pose in the world
             (:class:`~mirrorstereo.calib.simulated.SimulatedCalibration`); rectifier: its rectification.
         matcher: the matcher configuration.
-        depth_models: ``pinhole`` and/or ``mirror``; the budget is computed on the first.
+        depth_models: ``pinhole``, ``mirror`` and/or ``traced``; the budget is computed on the first.
         measure: measurement settings, the same for the estimate and the truth.
         segmentation: watershed settings; None: the defaults for ``matcher``.
         pictures: a folder: each object whose area or volume (first depth model) is more than ``within``
@@ -686,6 +686,33 @@ def conditioning_table(rows: list[ObjectErrors], variant: str = "measured", with
     for name, by_kind in conditioning(rows, variant, within).items():
         cells = [f"{by_kind[kind][0]}/{by_kind[kind][1]}" if kind in by_kind else "-" for kind in ("all",) + KINDS]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def model_table(rows: list[ObjectErrors], within: float = 0.05, depth_within: float = 0.01) -> str:
+    """Markdown: the depth models side by side, all objects: per model, the median of the objects' median
+    depth error and the objects within ``depth_within``, then per quantity the median |error|, the objects
+    within ``within`` and the worst (an object the watershed did not find counts as an infinite error).
+
+    Example:
+        >>> row = ObjectErrors(1, "box", 500.0, {"pinhole": 0.004, "mirror": 0.5},
+        ...                    {"pinhole": {"distance": 0.01, "area": -0.03, "volume": 0.02},
+        ...                     "mirror": {"distance": -0.5, "area": -0.8, "volume": -0.9}}, {}, 1.0, {})
+        >>> print(model_table([row]).splitlines()[2])
+        | pinhole | 0.40 %, 1/1 | 1.0 %, 1/1, worst 1 % | 3.0 %, 1/1, worst 3 % | 2.0 %, 1/1, worst 2 % |
+    """
+    models = list(rows[0].errors) if rows else []
+    lines = ["| depth model | object depth: median, within 1 % | " + " | ".join(
+        f"{q}: median, within 5 %, worst" for q in QUANTITIES) + " |", "| --- " * (2 + len(QUANTITIES)) + "|"]
+    for model in models:
+        depth = np.array([r.depth[model] for r in rows], np.float64)
+        cells = [f"{100 * np.nanmedian(depth):.2f} %, {int(np.sum(depth <= depth_within))}/{depth.size}"]
+        for quantity in QUANTITIES:
+            errors = np.abs([r.errors[model][quantity] for r in rows])
+            errors = np.where(np.isnan(errors), np.inf, errors)
+            worst = "worst: one not found" if np.isinf(errors.max()) else f"worst {100 * errors.max():.0f} %"
+            cells.append(f"{100 * np.median(errors):.1f} %, {int(np.sum(errors <= within))}/{errors.size}, {worst}")
+        lines.append(f"| {model} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -62,6 +62,9 @@ _WS_UNKNOWN, _WS_BACKGROUND, _WS_FIRST_OBJECT = 0, 1, 2
 class WatershedConfig:
     """Settings of :func:`segment_objects`. Disparity thresholds are in px of the matched disparity.
 
+    The figures behind each default (the scenes it was chosen on, before and after) are in docs/objects.md,
+    "The segmentation's settings".
+
     Attributes:
         background_order: 1: the background is a plane in disparity (an ideal pinhole pair looking at a
             wall); 2: a quadratic surface, the default: a convex-mirror view is not a pinhole, and the
@@ -83,14 +86,10 @@ class WatershedConfig:
         occlusion_band: holes that the occlusion geometry puts on the background (the band an object
             hides from the right view, :func:`_occlusion_band`) are sure background, even within
             ``hole_margin_px`` of an object (without a background frame; with one, its colour difference
-            decides). On development seeds 100-129 (traced depth) the volumes within
-            5 % went from 85 to 88 of 90 and the worst from 11 % to 6 %; on seeds 0-19 the mean IoU from
-            0.965 to 0.968.
+            decides); without it the flooding gave the band to the object wherever the two look alike.
         occlusion_margin_px: the band stops this short of where the first measured object pixel puts its
             end, px: that pixel's disparity is the nearest the object's silhouette can be, and a face
-            turned away from the right view (a box's side) lies farther, behind a narrower band. On
-            development seeds 100-129, volumes within 5 %: 83 of 90 with margin 0 (box sides lost up to
-            8 %), 88 with 2, 87 with 3 and 5.
+            turned away from the right view (a box's side) lies farther, behind a narrower band.
         occlusion_ramp_px: a matcher without a second left-right pass (SGBM's own one-pass check) lets
             through a ramp at an object's left edge, its window straddling the silhouette: the object's
             disparity falls over a few pixels into the band, so the band sized from the run's end pixel
@@ -109,85 +108,42 @@ class WatershedConfig:
             image's edges) around it, :func:`_refine_by_colour`; this many iterations (0: the watershed's
             labels as they are). The flooding stops at the strongest edge between the markers, which on a
             box is often the crease to a side face the right view cannot see (a hole, no marker): the
-            face is lost to the background. With the box's colours it is not. ``objects-check`` (two-pass
-            SGM, traced depth), seeds 0-9 / 100-129 / 200-299: volumes within 5 % 29 -> 30 of 30 / 88 ->
-            88 of 90 / 290 -> 295 of 300 (seeds 219 and 272's boxes -16.5 / -14.9 % -> -3.9 / -3.2 %, test
-            seed 3's cylinder +6.6 -> +2.8 %), distances 299 -> 300 of 300 on 200-299, areas 18 -> 19 /
-            50 -> 49 / 156 -> 153, mean IoU 0.966 / 0.965 / 0.962 -> 0.974 / 0.974 / 0.973. The main
-            job's one-pass SGM (``--bundle mirrorstereo/models/default``): volumes 29 -> 29 (worst 8.5 ->
-            5.1 %) / 85 -> 89 / 280 -> 287 (worst 21 -> 10 %), areas 16 -> 18 / 50 -> 46 / 159 -> 161.
-            It costs time: the segment stage of ``mirrorstereo bench pipeline`` 110 -> 161 ms with the
-            full-resolution bundle, 31 -> 66 ms with the half-resolution one (this machine, minutes
-            apart). One iteration ties with four on the development seeds (volumes 88 of 90, IoU 0.974)
-            for 19 ms less a frame, but stops short of the cut: test seed 3's cylinder +5.4 %, held-out
-            volumes 294, the main job's 289 of 300.
-        grabcut_margin_px: the box GrabCut works in: the object's label widened by this, px.
+            face is lost to the background. With the box's colours it is not. One iteration stops short
+            of the cut. It costs the segment stage about as much again.
+        grabcut_margin_px: the box GrabCut works in: the object's label widened by this, px. It bounds how
+            far a face can reach beyond the label.
         grabcut_core_open_px: the sure-object core GrabCut starts from (:func:`_refine_by_colour`) loses its
             parts thinner than about twice this (a morphological opening with a disk of this radius, px; 0:
             none); they start as probably object and the colours decide. The matcher fattens an object into
             the wall beside it, a tongue of wall at disparities near the object's that the left-right check
             lets through, and the 2 px erosion alone left the middle of a tongue 7 to 14 px wide in the core,
-            where GrabCut must keep it. A narrow side face in shadow is thin too and went with the wall: the
-            second, shading-invariant cut gives such measured pixels back (``shading_invariant_holes``). Both
-            together, the main job (``objects-check --bundle``, traced), seeds 0-9 / 100-199 / 200-299 / 300-399:
-            volumes within 5 % 30 / 300 / 299 -> 300 / 297 -> 298 of 30 / 300 / 300 / 300 (held-out 246's
-            cylinder +5.5 -> +0.8 %, fresh 355's +9.8 -> +0.5 %, labels that took the wall between them and a
-            neighbour), areas 24 -> 25 / 209 -> 210 / 231 -> 232 / 203 -> 205, mean IoU 0.9874 -> 0.9879 /
-            0.9866 -> 0.9871 / 0.9860 -> 0.9868 / 0.9856 -> 0.9866. Radius 3 came first (the same volumes;
-            the opening alone: 289's box -4.0 -> -5.0 %, its side face lost; radius 2: 246's cylinder +4.8 %);
-            a fresh set measured with it, seeds 400-499, had 478's cylinder at +13.0 % (a 14 px tongue between
-            it and a sphere), and radius 5 (or 7) brings it to +1.6 %: 400-499 volumes 298 -> 299, areas
-            227 -> 229, the other sets' counts as with 3 but for one area on 200-299 (228's cylinder -4.8 ->
-            -7.3 %). Every one of these failures was found on a set already measured; the next fresh set is
-            the honest check.
-        shading_invariant_holes: GrabCut's colour models see a face in shadow as unlike the lit object: a box's dark
-            side face that only the left view sees (matcher holes) went to the wall, and the volume with it. With this,
-            GrabCut runs a second time on :func:`shading_invariant` of the view, and each object also takes the pixels
-            without a measured disparity that this second cut gives it and the first left to the background (and, since
-            ``grabcut_core_open_px``, the measured pixels of its own watershed label that the first cut left so). Main
-            job (``objects-check --bundle``, traced, labels re-segmented from saved arrays), development seeds 100-199 /
-            held-out 200-299: volumes within 5 % 296 -> 299 / 296 -> 298 of 300, areas 206 -> 211 / 230 -> 229; the
-            second cut alone, replacing the first: volumes 299 / 297, areas 200 / 212. It costs a second GrabCut per
-            object. The image's blue and red shares then stretched twice as much and its intensity at a quarter of its
-            contrast instead of a half (the main job, ``objects-check`` itself): volumes 299 -> 300 / 298 -> 299
-            (held-out seeds 202's cylinder -17.0 % and 245's box -8.2 % within; outside, 246's cylinder +4.9 -> +5.3 %,
-            a label that takes the wall between it and a sphere), areas 211 -> 208 / 229 -> 230, test seeds 0-9 as they
-            were (areas 24, volumes 30 of 30), mean IoU 0.9862 -> 0.9868 (130-199) and 0.9856 -> 0.9863 (held-out), the
-            others within 0.0001. Re-segmented from saved arrays 100-199, each change alone left the volumes at 299
-            (areas 206 -> 209 and 207); the two together were first seen on the held-out arrays, then confirmed on
-            100-199 (volumes 299 -> 300, areas 206 -> 208). The second cut then starts the holes as probably object
-            (``_refine_by_colour``'s ``holes_probable``), so that a wide face in shadow does not teach the wall's colour
-            model its colours: seeds 0-9 / 100-129 / 130-199 / 200-299 / 300-399 (a fresh set, whose failures suggested
-            it), areas 24 -> 24 / 58 -> 59 / 150 -> 150 / 230 -> 231 / 201 -> 203, volumes 30 / 90 / 210 / 299 / 295 ->
-            296 (300-399: worst 22.9 -> 14.9 %, seed 355's box -22.9 -> -6.9 %, 322's -11.5 % within), mean IoU within
-            0.0003 (300-399: 0.9846 -> 0.9852).
+            where GrabCut must keep it. A narrow side face in shadow is thin too and goes with the wall: the
+            second, shading-invariant cut gives such measured pixels back (``shading_invariant_holes``).
+        shading_invariant_holes: GrabCut's colour models see a face in shadow as unlike the lit object: a box's
+            dark side face that only the left view sees (matcher holes) went to the wall, and the volume with
+            it. With this, GrabCut runs a second time on :func:`shading_invariant` of the view, its holes
+            starting as probably object (a wide face in shadow would otherwise teach the wall's colour model
+            its colours), and each object also takes the pixels without a measured disparity that this second
+            cut gives it and the first left to the background, and the measured pixels of its own watershed
+            label that the first cut left so (``grabcut_core_open_px``). It costs a second GrabCut per object.
         shading_invariant_in_front_px: the second cut (``shading_invariant_holes``) also gives each object the
             measured pixels it takes that stand at least ``foreground_px`` in front of the background, wherever
             the first cut and the watershed left them, in 8-connected pieces of at least this many pixels (0:
             none). A box's or a cylinder's face in shadow is measured in speckles there, too thin for sure
             foreground, and the flooding stopped at the crease to it. The tongues of wall the matcher fattens an
             object into stand in front too, but the shading-invariant image shows the wall's colours there and
-            the cut leaves them (``grabcut_core_open_px``'s scenes stay within 2.5 %). The pieces' size keeps
-            single pixels and short runs along the outline out: every such piece, 1 to 9 px, moved test seed
-            0's box outward (two-pass SGM, traced: area +8.8 -> +9.8 %). Main job, labels re-segmented from
-            saved arrays, seeds 0-9 / 100-199 / 200-299 / 300-399 / 400-499 / 500-599: volumes within 5 % 30 /
-            300 / 300 / 298 -> 300 / 299 / 297 -> 299 (fresh 329's and 355's boxes -7.0 / -6.4 -> -4.8 / -1.7
-            %, 571's box and cylinder -7.4 / -7.9 -> -1.9 / -1.3 %), areas 25 / 210 -> 211 / 232 / 205 / 229 /
-            210 (571's box +0.1 -> +16.8 %, whose truth counts a face seen almost edge-on: +24 % with the true
-            labels; 517's sphere -5.7 -> -4.1 %), mean IoU 0.9879 / 0.9871 -> 0.9873 / 0.9868 -> 0.9871 /
-            0.9866 -> 0.9869 / 0.9868 -> 0.9869 / 0.9864 -> 0.9869. Pieces of any size (1 px): the same
-            volumes, areas 25 / 211 / 230 / 204 / 231 / 211; of at least 20 px: 25 / 210 / 232 / 205 / 229 / 210.
+            the cut leaves them. The pieces' size keeps single pixels and short runs along the outline out
+            (given those, test seed 0's box moved outward: area +8.8 -> +9.8 % with two-pass SGM).
         bridge_holes_px: runs of matcher holes in a row at most this long, in a patch of holes the objects'
             measured pixels enclose, with no depth step across them (:func:`_hole_bridges`), join the sure
             foreground on their two sides into one object, px (0: no joining). Only which markers form one
-            object changes, not the markers. Fresh seed 399's box, whose face in shadow such runs along its
-            crease cut from its lit front (four labels in a three-object scene): volume -14.9 -> -0.4 %, area
-            -21.7 -> +5.0 %, IoU 0.85 -> 0.99; no other scene of seeds 0-9 and 100-399 changes its labels, with
-            any length from 2 to 30 px: the enclosure decides, the length only bounds a bridge.
+            object changes, not the markers: a box whose face in shadow such runs cut from its lit front
+            along the crease is one object, not two. The enclosure decides, the length only bounds a bridge
+            (any length from 2 to 30 px gave the same labels on seeds 0-9 and 100-399).
         refit_order: order (1, 2 or 3) of the background surface refitted, after labelling, on the pixels
             labelled background (:func:`~mirrorstereo.segment.background.refit_background_surface`);
-            the returned ``background`` is that surface. 3: on development seeds 100-109 the volumes
-            closed against it were 2.2 % off (median) against 3.4 % with the quadratic fit.
+            the returned ``background`` is that surface. 3: the volumes closed against it were nearer the
+            truth than against the quadratic fit.
     """
 
     background_order: int = 2

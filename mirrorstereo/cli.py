@@ -389,7 +389,7 @@ def cmd_objects_check(args: argparse.Namespace) -> None:
     bundle = Bundle.load(args.bundle) if args.bundle else None
     rig = _load_rig(args.rig)
     sim = simulated_calibration(rig, boards=args.boards, seed=args.board_seed, depth_range_mm=args.board_depth,
-                                fit_rig="traced" in args.depth_model)
+                                fit_rig="traced" in models)
     rectifier = RemapRectifier(*rectification_maps(sim.calib), frame_size=sim.calib.frame_size)
     if bundle is None:
         matcher = objects_matcher(sim.calib, args.matcher, SgmConfig(half_pixel_pass=args.half_pixel))

@@ -440,7 +440,7 @@ def shading_invariant(bgr: np.ndarray) -> np.ndarray:
 
 def _pieces_of_at_least(mask: np.ndarray, min_px: int) -> np.ndarray:
     """(H, W) bool: the 8-connected pieces of ``mask`` (H, W) bool with at least ``min_px`` pixels."""
-    count, pieces, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    _, pieces, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     keep = stats[:, cv2.CC_STAT_AREA] >= min_px
     keep[0] = False
     return keep[pieces]

@@ -119,6 +119,11 @@ class WatershedConfig:
             lets through, and the 2 px erosion alone left the middle of a tongue 7 to 14 px wide in the core,
             where GrabCut must keep it. A narrow side face in shadow is thin too and goes with the wall: the
             second, shading-invariant cut gives such measured pixels back (``shading_invariant_holes``).
+        grabcut_core_chromaticity: the core also loses its pixels whose chromaticity (the blue and red shares
+            of :func:`shading_invariant`, smoothed 1.5 px) lies nearer the median of the wall's measured pixels
+            in GrabCut's box than the median of the core's own: a tongue too thick for the opening still has
+            the wall's colours, and starts as probably object for the cut to decide. Shading does not move the
+            chromaticity, so a lit object's face in shadow stays in the core.
         shading_invariant_holes: GrabCut's colour models see a face in shadow as unlike the lit object: a box's
             dark side face that only the left view sees (matcher holes) went to the wall, and the volume with
             it. With this, GrabCut runs a second time on :func:`shading_invariant` of the view, its holes
@@ -166,6 +171,7 @@ class WatershedConfig:
     grabcut_iterations: int = 4
     grabcut_margin_px: int = 15
     grabcut_core_open_px: int = 5
+    grabcut_core_chromaticity: bool = True
     shading_invariant_holes: bool = True
     shading_invariant_in_front_px: int = 10
     bridge_holes_px: int = 6
@@ -446,8 +452,38 @@ def _pieces_of_at_least(mask: np.ndarray, min_px: int) -> np.ndarray:
     return keep[pieces]
 
 
+def _chromaticity(invariant: np.ndarray, smooth_px: float = 1.5) -> np.ndarray:
+    """(H, W, 2) float32: the blue and red shares of :func:`shading_invariant`'s image (H, W, 3) uint8,
+    smoothed by a Gaussian of ``smooth_px`` against the texture's and the sensor's grain."""
+    return cv2.GaussianBlur(np.ascontiguousarray(invariant[..., :2], np.float32), (0, 0), smooth_px)
+
+
+MIN_WALL_PX = 20  # wall pixels a box needs before its median chromaticity says anything
+
+
+def _wall_coloured(chromaticity: np.ndarray, core: np.ndarray, wall: np.ndarray) -> np.ndarray:
+    """(h, w) bool: the pixels whose chromaticity (h, w, 2) lies nearer the median over ``wall`` (h, w) bool
+    than the median over ``core`` (h, w) bool; all False where either holds too few pixels to say.
+
+    Example:
+        >>> chroma = np.zeros((1, 40, 2), np.float32); chroma[0, 10:] = 100   # object 0, wall 100
+        >>> core = np.zeros((1, 40), bool); core[0, :12] = True               # with 2 px of wall (a tongue)
+        >>> wall = ~core
+        >>> np.flatnonzero(_wall_coloured(chroma, core, wall) & core).tolist()
+        [10, 11]
+        >>> bool(_wall_coloured(chroma, core, wall & (np.arange(40) < 30)).any())  # 18 wall pixels: too few
+        False
+    """
+    if not core.any() or wall.sum() < MIN_WALL_PX:
+        return np.zeros(core.shape, bool)
+    to_object = np.linalg.norm(chromaticity - np.median(chromaticity[core], axis=0), axis=-1)
+    to_wall = np.linalg.norm(chromaticity - np.median(chromaticity[wall], axis=0), axis=-1)
+    return to_wall < to_object
+
+
 def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.ndarray, near_px: np.ndarray,
-                      config: WatershedConfig, holes_probable: bool = False) -> np.ndarray:
+                      config: WatershedConfig, holes_probable: bool = False,
+                      chromaticity: np.ndarray | None = None) -> np.ndarray:
     """(H, W) int32 labels with each object's label refined by GrabCut (``cv2.grabCut``) in a box around it.
 
     Per object, in its label's bounding box widened by ``grabcut_margin_px``: sure object is the label
@@ -477,6 +513,9 @@ def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.nda
         config: uses ``grabcut_iterations``, ``grabcut_margin_px``, ``foreground_erode_px``,
             ``foreground_px``, ``background_px`` and ``seed``.
         holes_probable: the pixels without a measured disparity in the box start as probably object.
+        chromaticity: optional (H, W, 2) float chromaticity of the view (:func:`_chromaticity`): core pixels
+            whose chromaticity lies nearer the wall's than the object's are left out of the core
+            (``grabcut_core_chromaticity``).
     """
     out = labels.copy()
     height, width = labels.shape
@@ -491,6 +530,8 @@ def _refine_by_colour(left_bgr: np.ndarray, labels: np.ndarray, measured: np.nda
         if config.grabcut_core_open_px > 0:  # thin parts of the core are left to the colours (WatershedConfig)
             opened = cv2.morphologyEx(core.astype(np.uint8), cv2.MORPH_OPEN, _disk(config.grabcut_core_open_px))
             core = opened.astype(bool)
+        if chromaticity is not None:
+            core &= ~_wall_coloured(chromaticity[box], core, wall[box] & ~own)
         mask = np.where(own, cv2.GC_PR_FGD, cv2.GC_PR_BGD).astype(np.uint8)
         mask[wall[box] & ~own] = cv2.GC_BGD
         mask[(out[box] < 0) | ((out[box] > 0) & ~own)] = cv2.GC_BGD
@@ -624,10 +665,12 @@ def segment_objects(left_bgr: np.ndarray, disparity: Disparity, config: Watershe
     labels = np.where(data, labels, NO_DATA).astype(np.int32)
     if difference is None and config.grabcut_iterations > 0:
         watershed_labels = labels
-        labels = _refine_by_colour(left_bgr, watershed_labels, measured, near, config)
+        invariant = shading_invariant(left_bgr)
+        chromaticity = _chromaticity(invariant) if config.grabcut_core_chromaticity else None
+        labels = _refine_by_colour(left_bgr, watershed_labels, measured, near, config, chromaticity=chromaticity)
         if config.shading_invariant_holes:  # see WatershedConfig: a face in shadow, only the left view sees
-            shaded = _refine_by_colour(shading_invariant(left_bgr), watershed_labels, measured, near, config,
-                                       holes_probable=True)
+            shaded = _refine_by_colour(invariant, watershed_labels, measured, near, config, holes_probable=True,
+                                       chromaticity=chromaticity)
             # it gives back holes, and the measured pixels of the object's own watershed label that the first
             # cut, free to judge a thin part by its colours (grabcut_core_open_px), left to the wall, and
             # (shading_invariant_in_front_px) those standing in front of the background

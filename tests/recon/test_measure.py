@@ -382,19 +382,24 @@ def test_the_main_jobs_labels_leave_the_wall_an_object_was_fattened_into():
     from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
     from mirrorstereo.segment import WatershedConfig, segmentation_for
 
+    # The core's chromaticity test (grabcut_core_chromaticity) takes these tongues out too; the opening is
+    # measured without it, and the default with both.
     rig, calib, pose, maps, rectifier = _setup()
     matcher = Bundle.load(DEFAULT_BUNDLE).matcher
-    opened = WatershedConfig()
-    assert opened.grabcut_core_open_px > 0
+    assert WatershedConfig().grabcut_core_open_px > 0
+    configs = {"closed": WatershedConfig(grabcut_core_open_px=0, grabcut_core_chromaticity=False),
+               "opened": WatershedConfig(grabcut_core_chromaticity=False), "default": WatershedConfig()}
     for seed in (246, 355, 478):
         cylinder = {}
-        for config in (WatershedConfig(grabcut_core_open_px=0), opened):
+        for name, config in configs.items():
             rows = scene_object_errors(seed, rig, calib, pose, rectifier, matcher, depth_models=("traced",),
                                        segmentation=segmentation_for(matcher, config))
-            (cylinder[config.grabcut_core_open_px],) = [r for r in rows if r.kind == "cylinder"]
-        closed, open_ = cylinder[0], cylinder[opened.grabcut_core_open_px]
+            (cylinder[name],) = [r for r in rows if r.kind == "cylinder"]
+        closed = cylinder["closed"]
         assert closed.errors["traced"]["volume"] > 0.05 and closed.iou < 0.95, (seed, closed)
-        assert abs(open_.errors["traced"]["volume"]) <= 0.025 and open_.iou > 0.97, (seed, open_)
+        for name in ("opened", "default"):
+            assert abs(cylinder[name].errors["traced"]["volume"]) <= 0.025 and cylinder[name].iou > 0.97, (seed, name,
+                                                                                                       cylinder[name])
 
 
 def test_the_main_jobs_labels_take_a_face_in_shadow_measured_in_speckles():
@@ -420,6 +425,29 @@ def test_the_main_jobs_labels_take_a_face_in_shadow_measured_in_speckles():
         assert abs(rows[True][kind].errors["traced"]["volume"]) <= 0.025, rows[True][kind]
         assert rows[True][kind].iou > rows[False][kind].iou + 0.04, (rows[False][kind], rows[True][kind])
     assert max(abs(r.errors["traced"]["volume"]) for r in rows[True].values()) <= 0.05, rows[True]
+
+
+def test_the_main_jobs_labels_leave_a_tongue_too_thick_for_the_opening():
+    # Fresh seed 640's cylinder: the matcher fattened its cap into the wall beside it, a tongue about 8 px wide
+    # that the left-right check let through and the core's opening (grabcut_core_open_px) left in GrabCut's sure
+    # core: volume +5.0 % with the test's calibration, IoU 0.95. The tongue has the wall's chromaticity, so the
+    # core loses it (WatershedConfig.grabcut_core_chromaticity) and the cut gives it back to the wall: +1.6 %.
+    from mirrorstereo.eval.objects import scene_object_errors
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+    from mirrorstereo.segment import WatershedConfig, segmentation_for
+
+    rig, calib, pose, maps, rectifier = _setup()
+    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
+    assert WatershedConfig().grabcut_core_chromaticity
+    cylinder = {}
+    for chromaticity in (False, True):
+        segmentation = segmentation_for(matcher, WatershedConfig(grabcut_core_chromaticity=chromaticity))
+        (cylinder[chromaticity],) = [r for r in scene_object_errors(640, rig, calib, pose, rectifier, matcher,
+                                                                    depth_models=("traced",),
+                                                                    segmentation=segmentation)
+                                     if r.kind == "cylinder"]
+    assert cylinder[False].errors["traced"]["volume"] > 0.04 and cylinder[False].iou < 0.96, cylinder[False]
+    assert abs(cylinder[True].errors["traced"]["volume"]) <= 0.025 and cylinder[True].iou > 0.975, cylinder[True]
 
 
 def _traced_arrays_replay_the_checks_areas(folder, rows):

@@ -15,7 +15,7 @@ from mirrorstereo.recon.cloud import (
     sensor_pitch_mm,
 )
 from mirrorstereo.recon.measure import (MeasureConfig, ObjectMeasurement, ObjectReconstruction, measure_objects,
-                                        reconstruct_objects, triangle_areas)
+                                        planar_wall_depth, reconstruct_objects, triangle_areas)
 from mirrorstereo.recon.pipeline import Reconstruction, reconstruct_frame
 from mirrorstereo.recon.surface import SurfaceConfig, object_surface
 
@@ -34,6 +34,7 @@ __all__ = [
     "measure_objects",
     "mirror_focal_mm",
     "object_surface",
+    "planar_wall_depth",
     "point_cloud",
     "points_from_depth",
     "points_from_pinhole",

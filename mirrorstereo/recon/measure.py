@@ -79,6 +79,10 @@ class MeasureConfig:
             points. Distance, volume and box stay on the measured points.
         pixel_locking: the objects' disparity gets :func:`~mirrorstereo.match.correct_pixel_locking` before
             their depth (all their measurements).
+        wall_plane_band, wall_plane_share: the volumes close against a plane fitted in 3D to the points
+            labelled background (:func:`planar_wall_depth`) where at least ``wall_plane_share`` of them lie
+            within ``wall_plane_band`` (a fraction of their median depth) of it; else against the
+            segmentation's background surface in disparity. ``wall_plane_share`` above 1: never a plane.
 
     ``surface`` and ``pixel_locking`` are read where the depth is made (:func:`reconstruct_objects`,
     :func:`~mirrorstereo.recon.reconstruct_frame`); :func:`measure_objects` triangulates the points it is
@@ -91,6 +95,8 @@ class MeasureConfig:
     fill_sigma_px: float = 1.5
     surface: SurfaceConfig | None = SurfaceConfig()
     pixel_locking: bool = True
+    wall_plane_band: float = 0.01
+    wall_plane_share: float = 0.9
 
     def __post_init__(self) -> None:
         if not 0 < self.max_slope_deg < 90:
@@ -105,6 +111,10 @@ class MeasureConfig:
             raise ValueError(f"surface: expected a SurfaceConfig or None, got {self.surface!r}")
         if not isinstance(self.pixel_locking, bool):
             raise ValueError(f"pixel_locking: expected true or false, got {self.pixel_locking!r}")
+        if not self.wall_plane_band > 0:
+            raise ValueError(f"wall_plane_band: expected a value > 0, got {self.wall_plane_band}")
+        if not self.wall_plane_share > 0:
+            raise ValueError(f"wall_plane_share: expected a value > 0, got {self.wall_plane_share}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -327,6 +337,72 @@ def measure_objects(points_mm: np.ndarray, labels: np.ndarray, focal_px: tuple[f
     return tuple(out)
 
 
+MIN_WALL_POINTS = 100  # fewer background points than this fit no plane
+
+
+def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCalibration,
+                      depth_model: DepthModel = "pinhole", band: float = 0.01, share: float = 0.9,
+                      rounds: int = 3) -> np.ndarray | None:
+    """(H, W) float32 depth at which each pixel's ray meets the plane the background's points lie on, mm, or
+    None where fewer than ``share`` of them lie within ``band`` of one.
+
+    The plane is fitted in 3D (least squares by SVD, then refitted on the points within ``band`` of it, a few
+    rounds) to the points of ``background`` through the depth model's own rays, so a flat wall stays flat
+    whatever the view's projection; the segmentation's background surface is a polynomial in disparity, which
+    a convex mirror's view of a plane is not (on rendered scenes its depth behind an object near the wall was
+    off by up to 0.7 %, which the volume closed over a short gap multiplies).
+
+    Args:
+        depth_mm: (H, W) float depth, mm, NaN where none.
+        background: (H, W) bool, the pixels labelled background.
+        calib: the calibration; depth_model: whose rays place the points and are met by the plane
+            (:func:`~mirrorstereo.recon.points_from_depth`).
+        band: the inlier band's half width, a fraction of the background points' median depth.
+        share: the least share of the background points within the band for the plane to stand.
+        rounds: refits on the inliers.
+
+    Example:
+        >>> from mirrorstereo.rig.calibration import ViewCalibration
+        >>> K = np.array([[100.0, 0, 40], [0, 100, 30], [0, 0, 1]])
+        >>> P = np.hstack([K, np.zeros((3, 1))])
+        >>> view = ViewCalibration(mirror=0, K=K, dist=np.zeros(5), R_rect=np.eye(3), P_rect=P)
+        >>> calib = RigCalibration((80, 60), (80, 60), view, view, np.eye(3), [-100.0, 0, 0], np.eye(4))
+        >>> v, u = np.mgrid[0:60, 0:80]
+        >>> wall = (1000.0 / (1 + 0.2 * (u - 40) / 100)).astype(np.float32)   # a wall tilted about y
+        >>> noisy = wall + np.random.default_rng(0).normal(0, 3, wall.shape).astype(np.float32)
+        >>> fitted = planar_wall_depth(noisy, np.ones(wall.shape, bool), calib)
+        >>> bool(np.abs(fitted - wall).max() < 1.0)                            # the noise averaged out
+        True
+        >>> bumpy = noisy + np.where(u > 40, 80.0, 0.0).astype(np.float32)    # no plane holds the two halves
+        >>> planar_wall_depth(bumpy, np.ones(wall.shape, bool), calib) is None
+        True
+    """
+    check_shape(depth_mm, ("H", "W"), "depth_mm")
+    check_shape(background, depth_mm.shape, "background")
+    points = points_from_depth(depth_mm, calib, depth_model)
+    use = np.asarray(background, bool) & np.isfinite(points[..., 2])
+    if use.sum() < MIN_WALL_POINTS:
+        return None
+    wall = points[use].astype(np.float64)
+    half_width = band * float(np.median(wall[:, 2]))
+    keep = np.ones(len(wall), bool)
+    for _ in range(rounds):
+        if keep.sum() < MIN_WALL_POINTS:
+            return None
+        centre = wall[keep].mean(axis=0)
+        normal = np.linalg.svd(wall[keep] - centre, full_matrices=False)[2][2]
+        keep = np.abs((wall - centre) @ normal) < half_width
+    if keep.mean() < share:
+        return None
+    # each pixel's ray X = origin + Z slope (the model's points at Z = 0 and Z = 1) meets the plane at
+    # Z = (centre - origin) . n / (slope . n)
+    origin = points_from_depth(np.zeros(depth_mm.shape, np.float32), calib, depth_model).astype(np.float64)
+    slope = points_from_depth(np.ones(depth_mm.shape, np.float32), calib, depth_model) - origin
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = ((centre - origin) @ normal) / (slope @ normal)
+    return np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
+
+
 def area_points(depth_mm: np.ndarray, labels: np.ndarray, calib: RigCalibration,
                 config: MeasureConfig = MeasureConfig(), model: DepthModel = "pinhole") -> np.ndarray | None:
     """The points :func:`measure_objects` triangulates the objects' areas on (its ``area_points_mm``): those of
@@ -370,8 +446,9 @@ class ObjectReconstruction:
         labels: (h, w) int32: -1 no data, 0 background, 1..N objects (the watershed's).
         depth_mm: (h, w) float32 Z in the rectified left camera frame, mm (pixel-locking corrected with
             ``measure.pixel_locking``); NaN where no valid disparity.
-        background_depth_mm: (h, w) float32 depth of the fitted background surface, mm, or None where none
-            could be fitted.
+        background_depth_mm: (h, w) float32 depth of the fitted background, mm (with objects, the plane in 3D
+            where the wall is one, :func:`~mirrorstereo.recon.planar_wall_depth`; else the segmentation's
+            surface in disparity), or None where none could be fitted.
         points_mm: (h, w, 3) float points of ``depth_mm`` (:func:`points_from_depth`), NaN where none.
         objects: one measurement per object, in label order.
     """
@@ -417,8 +494,11 @@ def reconstruct_objects(left_bgr: np.ndarray, disparity: Disparity, calib: RigCa
     depth = depth_from_disparity(disparity.disparity_px, disparity.valid & data, calib, depth_model, rig)
     background_depth = None
     if seg.background is not None:
-        surface = seg.background.evaluate(depth.shape)
-        background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
+        background_depth = planar_wall_depth(depth, seg.labels == 0, calib, depth_model, measure.wall_plane_band,
+                                             measure.wall_plane_share)
+        if background_depth is None:
+            surface = seg.background.evaluate(depth.shape)
+            background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
     points = points_from_depth(depth, calib, depth_model)
     P = calib.left.P_rect
     objects = measure_objects(points, seg.labels, (P[0, 0], P[1, 1]), background_depth, measure,

@@ -41,7 +41,8 @@ from mirrorstereo.match import (Disparity, MatcherConfig, check_left_right, chec
                                 fill_holes, match)
 from mirrorstereo.match.texture import textured, view_data, window_inside
 from mirrorstereo.recon.cloud import DepthModel, PointCloud, depth_from_disparity, point_cloud, points_from_depth
-from mirrorstereo.recon.measure import MeasureConfig, ObjectMeasurement, area_points, measure_objects
+from mirrorstereo.recon.measure import (MeasureConfig, ObjectMeasurement, area_points, measure_objects,
+                                        planar_wall_depth)
 from mirrorstereo.recon.traced import check_fit
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
@@ -76,8 +77,9 @@ class Reconstruction:
             the refined one, dense over the view's data, when ``refined``, else the matcher's.
         labels: (h, w) int32: -1 no data, 0 background, 1..N objects.
         depth_mm: (h, w) float32 Z in the rectified left camera frame, mm; NaN where no valid disparity.
-        background_depth_mm: (h, w) float32 depth of the fitted background surface, mm, or None where none
-            could be fitted.
+        background_depth_mm: (h, w) float32 depth of the fitted background, mm (with objects, the plane in 3D
+            where the wall is one, :func:`~mirrorstereo.recon.planar_wall_depth`; else the segmentation's
+            surface in disparity), or None where none could be fitted.
         cloud: every point with a depth, coloured from the left view, with its label.
         objects: one measurement per object, in label order, from the matcher's measured pixels
             (``object_depth_mm``; also when refined: the network's values in an object's holes are no
@@ -275,6 +277,10 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
             object_depth = depth_from_disparity(classical.disparity_px, classical.valid & data, calib, depth_model,
                                                 rig)
         object_points = points if object_depth is depth else points_from_depth(object_depth, calib, depth_model)
+        if background_depth is not None:  # a flat wall is a plane in 3D, not the surface in disparity
+            wall = planar_wall_depth(object_depth, labels == 0, calib, depth_model, measure.wall_plane_band,
+                                     measure.wall_plane_share)
+            background_depth = background_depth if wall is None else wall
         measurements = measure_objects(object_points, labels, (P[0, 0], P[1, 1]), background_depth, measure,
                                        area_points(object_depth, labels, calib, measure, depth_model))
         lap("measure")

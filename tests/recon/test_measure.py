@@ -383,17 +383,23 @@ def test_the_main_jobs_labels_leave_the_wall_an_object_was_fattened_into():
     from mirrorstereo.segment import WatershedConfig, segmentation_for
 
     # The core's chromaticity test (grabcut_core_chromaticity) takes these tongues out too; the opening is
-    # measured without it, and the default with both.
+    # measured without it, and the default with both. These volumes were measured against the segmentation's
+    # background surface, which the closed and opened labels keep (wall_plane_share above 1); the default
+    # closes against the plane (MeasureConfig's wall_plane_*: 246's tongue then gives +4.8 % instead of +5.4 %).
+    from mirrorstereo.recon import MeasureConfig
+
     rig, calib, pose, maps, rectifier = _setup()
     matcher = Bundle.load(DEFAULT_BUNDLE).matcher
     assert WatershedConfig().grabcut_core_open_px > 0
-    configs = {"closed": WatershedConfig(grabcut_core_open_px=0, grabcut_core_chromaticity=False),
-               "opened": WatershedConfig(grabcut_core_chromaticity=False), "default": WatershedConfig()}
+    surface = MeasureConfig(wall_plane_share=2.0)
+    configs = {"closed": (WatershedConfig(grabcut_core_open_px=0, grabcut_core_chromaticity=False), surface),
+               "opened": (WatershedConfig(grabcut_core_chromaticity=False), surface),
+               "default": (WatershedConfig(), MeasureConfig())}
     for seed in (246, 355, 478):
         cylinder = {}
-        for name, config in configs.items():
+        for name, (config, measure) in configs.items():
             rows = scene_object_errors(seed, rig, calib, pose, rectifier, matcher, depth_models=("traced",),
-                                       segmentation=segmentation_for(matcher, config))
+                                       segmentation=segmentation_for(matcher, config), measure=measure)
             (cylinder[name],) = [r for r in rows if r.kind == "cylinder"]
         closed = cylinder["closed"]
         assert closed.errors["traced"]["volume"] > 0.05 and closed.iou < 0.95, (seed, closed)
@@ -448,6 +454,29 @@ def test_the_main_jobs_labels_leave_a_tongue_too_thick_for_the_opening():
                                      if r.kind == "cylinder"]
     assert cylinder[False].errors["traced"]["volume"] > 0.04 and cylinder[False].iou < 0.96, cylinder[False]
     assert abs(cylinder[True].errors["traced"]["volume"]) <= 0.025 and cylinder[True].iou > 0.975, cylinder[True]
+
+
+def test_the_main_jobs_volumes_close_against_the_wall_as_a_plane():
+    # Fresh seed 603's sphere stands about 60 mm before the wall, 890 mm from the camera. The segmentation's
+    # background surface, a cubic in disparity, lay 6.4 mm in front of the true wall behind it (0.7 % of its
+    # depth), and the volume closed over that short gap came out -6.0 % (-5.95 % with the test's calibration).
+    # The wall fitted as a plane in 3D on the traced rays (recon.planar_wall_depth): -3.6 %.
+    from mirrorstereo.eval.objects import scene_object_errors
+    from mirrorstereo.recon import MeasureConfig
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+
+    rig, calib, pose, maps, rectifier = _setup()
+    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
+    sphere = {}
+    for name, measure in (("surface", MeasureConfig(wall_plane_share=2.0)), ("plane", MeasureConfig())):
+        (sphere[name],) = [r for r in scene_object_errors(603, rig, calib, pose, rectifier, matcher,
+                                                          depth_models=("traced",), measure=measure)
+                           if r.kind == "sphere"]
+    assert sphere["surface"].errors["traced"]["volume"] < -0.05, sphere["surface"]
+    assert abs(sphere["plane"].errors["traced"]["volume"]) <= 0.04, sphere["plane"]
+    assert sphere["plane"].errors["traced"]["area"] == sphere["surface"].errors["traced"]["area"]  # volume only
+    with pytest.raises(ValueError, match="wall_plane_band"):
+        MeasureConfig(wall_plane_band=0.0)
 
 
 def _traced_arrays_replay_the_checks_areas(folder, rows):

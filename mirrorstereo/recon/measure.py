@@ -342,7 +342,7 @@ MIN_WALL_POINTS = 100  # fewer background points than this fit no plane
 
 def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCalibration,
                       depth_model: DepthModel = "pinhole", band: float = 0.01, share: float = 0.9,
-                      rounds: int = 3) -> np.ndarray | None:
+                      rounds: int = 3, start_mm: np.ndarray | None = None) -> np.ndarray | None:
     """(H, W) float32 depth at which each pixel's ray meets the plane the background's points lie on, mm, or
     None where fewer than ``share`` of them lie within ``band`` of one.
 
@@ -360,6 +360,9 @@ def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCa
         band: the inlier band's half width, a fraction of the background points' median depth.
         share: the least share of the background points within the band for the plane to stand.
         rounds: refits on the inliers.
+        start_mm: optional (H, W) float depth of a robust first guess of the background (the segmentation's
+            surface): the first fit takes only the points within ``band`` of it, so that a matcher's gross
+            outliers among the background's points do not tilt it; None: all the points.
 
     Example:
         >>> from mirrorstereo.rig.calibration import ViewCalibration
@@ -386,6 +389,10 @@ def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCa
     wall = points[use].astype(np.float64)
     half_width = band * float(np.median(wall[:, 2]))
     keep = np.ones(len(wall), bool)
+    if start_mm is not None:
+        check_shape(start_mm, depth_mm.shape, "start_mm")
+        with np.errstate(invalid="ignore"):
+            keep = np.abs(wall[:, 2] - np.asarray(start_mm, np.float64)[use]) < half_width
     for _ in range(rounds):
         if keep.sum() < MIN_WALL_POINTS:
             return None
@@ -494,11 +501,11 @@ def reconstruct_objects(left_bgr: np.ndarray, disparity: Disparity, calib: RigCa
     depth = depth_from_disparity(disparity.disparity_px, disparity.valid & data, calib, depth_model, rig)
     background_depth = None
     if seg.background is not None:
-        background_depth = planar_wall_depth(depth, seg.labels == 0, calib, depth_model, measure.wall_plane_band,
-                                             measure.wall_plane_share)
-        if background_depth is None:
-            surface = seg.background.evaluate(depth.shape)
-            background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
+        surface = seg.background.evaluate(depth.shape)
+        background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
+        wall = planar_wall_depth(depth, seg.labels == 0, calib, depth_model, measure.wall_plane_band,
+                                 measure.wall_plane_share, start_mm=background_depth)
+        background_depth = background_depth if wall is None else wall
     points = points_from_depth(depth, calib, depth_model)
     P = calib.left.P_rect
     objects = measure_objects(points, seg.labels, (P[0, 0], P[1, 1]), background_depth, measure,

@@ -342,7 +342,8 @@ MIN_WALL_POINTS = 100  # fewer background points than this fit no plane
 
 def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCalibration,
                       depth_model: DepthModel = "pinhole", band: float = 0.01, share: float = 0.9,
-                      rounds: int = 3, start_mm: np.ndarray | None = None) -> np.ndarray | None:
+                      rounds: int = 3, start_mm: np.ndarray | None = None,
+                      points_mm: np.ndarray | None = None) -> np.ndarray | None:
     """(H, W) float32 depth at which each pixel's ray meets the plane the background's points lie on, mm, or
     None where fewer than ``share`` of them lie within ``band`` of one.
 
@@ -363,6 +364,8 @@ def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCa
         start_mm: optional (H, W) float depth of a robust first guess of the background (the segmentation's
             surface): the first fit takes only the points within ``band`` of it, so that a matcher's gross
             outliers among the background's points do not tilt it; None: all the points.
+        points_mm: optional (H, W, 3) points of ``depth_mm`` on the model's rays, where the caller has them
+            already (:func:`~mirrorstereo.recon.points_from_depth`); None: made here.
 
     Example:
         >>> from mirrorstereo.rig.calibration import ViewCalibration
@@ -382,7 +385,7 @@ def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCa
     """
     check_shape(depth_mm, ("H", "W"), "depth_mm")
     check_shape(background, depth_mm.shape, "background")
-    points = points_from_depth(depth_mm, calib, depth_model)
+    points = points_from_depth(depth_mm, calib, depth_model) if points_mm is None else points_mm
     use = np.asarray(background, bool) & np.isfinite(points[..., 2])
     if use.sum() < MIN_WALL_POINTS:
         return None
@@ -503,10 +506,11 @@ def reconstruct_objects(left_bgr: np.ndarray, disparity: Disparity, calib: RigCa
     if seg.background is not None:
         surface = seg.background.evaluate(depth.shape)
         background_depth = depth_from_disparity(surface, np.ones(depth.shape, bool), calib, depth_model, rig)
-        wall = planar_wall_depth(depth, seg.labels == 0, calib, depth_model, measure.wall_plane_band,
-                                 measure.wall_plane_share, start_mm=background_depth)
-        background_depth = background_depth if wall is None else wall
     points = points_from_depth(depth, calib, depth_model)
+    if seg.background is not None:
+        wall = planar_wall_depth(depth, seg.labels == 0, calib, depth_model, measure.wall_plane_band,
+                                 measure.wall_plane_share, start_mm=background_depth, points_mm=points)
+        background_depth = background_depth if wall is None else wall
     P = calib.left.P_rect
     objects = measure_objects(points, seg.labels, (P[0, 0], P[1, 1]), background_depth, measure,
                               area_points(depth, seg.labels, calib, measure, depth_model))

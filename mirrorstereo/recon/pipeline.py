@@ -279,7 +279,7 @@ def reconstruct_frame(frame_bgr: np.ndarray, calib: RigCalibration, matcher: Mat
         object_points = points if object_depth is depth else points_from_depth(object_depth, calib, depth_model)
         if background_depth is not None:  # a flat wall is a plane in 3D, not the surface in disparity
             wall = planar_wall_depth(object_depth, labels == 0, calib, depth_model, measure.wall_plane_band,
-                                     measure.wall_plane_share, start_mm=background_depth)
+                                     measure.wall_plane_share, start_mm=background_depth, points_mm=object_points)
             background_depth = background_depth if wall is None else wall
         measurements = measure_objects(object_points, labels, (P[0, 0], P[1, 1]), background_depth, measure,
                                        area_points(object_depth, labels, calib, measure, depth_model))

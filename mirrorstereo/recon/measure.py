@@ -56,6 +56,7 @@ from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.subpixel import correct_pixel_locking
 from mirrorstereo.recon.cloud import DepthModel, depth_from_disparity, finite_points, points_from_depth
 from mirrorstereo.recon.surface import SurfaceConfig, object_surface
+from mirrorstereo.recon.traced import left_rays
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.segment import WatershedConfig, segment_objects, view_data_mask
@@ -347,7 +348,7 @@ def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCa
     """(H, W) float32 depth at which each pixel's ray meets the plane the background's points lie on, mm, or
     None where fewer than ``share`` of them lie within ``band`` of one.
 
-    The plane is fitted in 3D (least squares by SVD, then refitted on the points within ``band`` of it, a few
+    The plane is fitted in 3D (total least squares, then refitted on the points within ``band`` of it, a few
     rounds) to the points of ``background`` through the depth model's own rays, so a flat wall stays flat
     whatever the view's projection; the segmentation's background surface is a polynomial in disparity, which
     a convex mirror's view of a plane is not (on rendered scenes its depth behind an object near the wall was
@@ -396,20 +397,44 @@ def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCa
         check_shape(start_mm, depth_mm.shape, "start_mm")
         with np.errstate(invalid="ignore"):
             keep = np.abs(wall[:, 2] - np.asarray(start_mm, np.float64)[use]) < half_width
+    reference = wall.mean(axis=0)
+    wall -= reference  # the moments below about a point near the wall, so that they do not cancel
     for _ in range(rounds):
-        if keep.sum() < MIN_WALL_POINTS:
+        count = int(keep.sum())
+        if count < MIN_WALL_POINTS:
             return None
-        centre = wall[keep].mean(axis=0)
-        normal = np.linalg.svd(wall[keep] - centre, full_matrices=False)[2][2]
-        keep = np.abs((wall - centre) @ normal) < half_width
+        # the plane through the inliers' mean whose normal is their covariance's least eigenvector (as the
+        # SVD of the centred points gives, without copying the inliers out)
+        weight = keep.astype(np.float64)
+        mean = weight @ wall / count
+        covariance = (wall * weight[:, None]).T @ wall / count - np.outer(mean, mean)
+        normal = np.linalg.eigh(covariance)[1][:, 0]
+        keep = np.abs((wall - mean) @ normal) < half_width
     if keep.mean() < share:
         return None
-    # each pixel's ray X = origin + Z slope (the model's points at Z = 0 and Z = 1) meets the plane at
-    # Z = (centre - origin) . n / (slope . n)
-    origin = points_from_depth(np.zeros(depth_mm.shape, np.float32), calib, depth_model).astype(np.float64)
-    slope = points_from_depth(np.ones(depth_mm.shape, np.float32), calib, depth_model) - origin
+    return _plane_depth(calib, depth_model, depth_mm.shape, reference + mean, normal)
+
+
+def _plane_depth(calib: RigCalibration, depth_model: DepthModel, shape: tuple[int, int], centre_mm: np.ndarray,
+                 normal: np.ndarray) -> np.ndarray:
+    """(H, W) float32 depth at which each pixel's ray (:func:`~mirrorstereo.recon.points_from_depth`'s) meets
+    the plane through ``centre_mm`` (3,) with unit ``normal`` (3,), mm; NaN where it meets none in front.
+    """
+    # each pixel's ray X = offset + Z slope meets the plane at Z = (centre - offset) . n / (slope . n)
+    if depth_model == "traced":
+        offset, slope = left_rays(calib)
+        check_shape(offset, (*shape, 3), "depth_mm (the calibration's rectified size)")
+        along = slope @ normal
+        ahead = centre_mm @ normal - offset @ normal
+    else:  # the pinhole's rays: offset 0, slope ((u - cx) / fx, (v - cy) / fy, 1)
+        fx, fy, cx, cy = (float(x) for x in (calib.left.P_rect[0, 0], calib.left.P_rect[1, 1],
+                                             calib.left.P_rect[0, 2], calib.left.P_rect[1, 2]))
+        height, width = shape
+        along = (normal[0] * (np.arange(width) - cx) / fx)[None, :] \
+            + (normal[1] * (np.arange(height) - cy) / fy)[:, None] + normal[2]
+        ahead = np.full(shape, centre_mm @ normal)
     with np.errstate(divide="ignore", invalid="ignore"):
-        z = ((centre - origin) @ normal) / (slope @ normal)
+        z = ahead / along
     return np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
 
 

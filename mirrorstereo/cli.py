@@ -12,12 +12,17 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mirrorstereo import __version__
 from mirrorstereo.check import InputError, MirrorStereoError
 from mirrorstereo.io.atomic import check_writable
+
+if TYPE_CHECKING:
+    from mirrorstereo.rig.calibration import RigCalibration
+    from mirrorstereo.rig.spec import RigSpec
 
 EXIT_ERROR = 2
 
@@ -242,9 +247,7 @@ def cmd_reconstruct(args: argparse.Namespace) -> None:
     calib, frame = _calibrated_frame(args.frame, setup.calib_path)
     out = Path(args.out)
     check_writable(out, folder=True)
-    if args.depth_model is None:
-        args.depth_model = "traced" if calib.traced is not None else "pinhole"
-    rig = _load_rig(args.rig) if args.depth_model == "mirror" else None
+    rig = _depth_model(args, calib)
     matcher = setup.matcher
     print(f"reconstruct: {args.frame} ({frame.shape[1]}x{frame.shape[0]}), matcher {matcher.name}, disparity "
           f"0..{matcher.max_disparity_px} px, depth model {args.depth_model}, refinement {setup.refinement}",
@@ -261,6 +264,14 @@ def cmd_reconstruct(args: argparse.Namespace) -> None:
     print_objects(result.objects)
 
 
+def _depth_model(args: argparse.Namespace, calib: RigCalibration) -> RigSpec | None:
+    """Settle ``args.depth_model`` (None: ``traced`` where the calibration has a rig fit, else ``pinhole``) and
+    return the rig spec the mirror formula needs (None for the other models)."""
+    if args.depth_model is None:
+        args.depth_model = "traced" if calib.traced is not None else "pinhole"
+    return _load_rig(args.rig) if args.depth_model == "mirror" else None
+
+
 def cmd_stream(args: argparse.Namespace) -> None:
     from mirrorstereo.recon import reconstruct_frame
     from mirrorstereo.recon.report import report_dict, write_reconstruction
@@ -271,8 +282,9 @@ def cmd_stream(args: argparse.Namespace) -> None:
     out = Path(args.out) if args.out else None
     if out is not None:
         check_writable(out, folder=True)
-    print(f"stream: {args.source}, matcher {setup.matcher.name} 0..{setup.matcher.max_disparity_px} px, refinement "
-          f"{setup.refinement}", flush=True)
+    rig = _depth_model(args, calib)
+    print(f"stream: {args.source}, matcher {setup.matcher.name} 0..{setup.matcher.max_disparity_px} px, depth model "
+          f"{args.depth_model}, refinement {setup.refinement}", flush=True)
     times, rows = [], []
     t_start = time.perf_counter()
     w, h = calib.frame_size
@@ -281,8 +293,8 @@ def cmd_stream(args: argparse.Namespace) -> None:
             raise InputError(f"{args.source}: {name}: frame is {frame.shape[1]}x{frame.shape[0]} px but the "
                              f"calibration {setup.calib_path} expects {w}x{h}")
         t0 = time.perf_counter()
-        result = reconstruct_frame(frame, calib, setup.matcher, setup.rectifier, refine=setup.refiner,
-                                   fill=setup.fill)
+        result = reconstruct_frame(frame, calib, setup.matcher, setup.rectifier, rig=rig, depth_model=args.depth_model,
+                                   refine=setup.refiner, fill=setup.fill)
         times.append(time.perf_counter() - t0)
         rows.append({"frame": name, "seconds": round(times[-1], 4), **report_dict(result)})
         if out is not None:
@@ -303,7 +315,8 @@ def cmd_stream(args: argparse.Namespace) -> None:
         from mirrorstereo.io.atomic import atomic_write_text
         import json
 
-        summary = {"source": str(args.source), **setup.report(), "refined": setup.refiner is not None,
+        summary = {"source": str(args.source), **setup.report(), "depth_model": args.depth_model,
+                   "refined": setup.refiner is not None,
                    "frames": len(times), "median_s": median, "overall_fps": len(times) / wall, "per_frame": rows}
         atomic_write_text(out / "stream.json", json.dumps(summary, indent=2))
         print(f"wrote {len(times)} reconstructions and stream.json to {out}")
@@ -550,6 +563,12 @@ def _calibration_arguments(p: argparse.ArgumentParser) -> None:
                    help="nearest depth to search, mm (default: recon.NEAR_MM, 330)")
 
 
+def _depth_model_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--depth-model", choices=["pinhole", "mirror", "traced"], default=None,
+                   help="default: traced if the calibration has a rig fit (calibrate --fit-rig), else pinhole")
+    p.add_argument("--rig", default="default", help="rig spec for --depth-model mirror (default: default)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mirrorstereo", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"mirrorstereo {__version__}")
@@ -610,9 +629,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("frame")
     _calibration_arguments(p)
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--depth-model", choices=["pinhole", "mirror", "traced"], default=None,
-                   help="default: traced if the calibration has a rig fit (calibrate --fit-rig), else pinhole")
-    p.add_argument("--rig", default="default", help="rig spec for --depth-model mirror (default: default)")
+    _depth_model_arguments(p)
     p.set_defaults(func=cmd_reconstruct)
 
     p = sub.add_parser("stream", help="reconstruct every frame of a folder or video, printing frames per second")
@@ -621,6 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="folder for one reconstruction per frame and stream.json")
     p.add_argument("--limit", type=_positive_int, default=None, help="stop after N frames")
     p.add_argument("--every", type=_positive_int, default=10, help="a progress line every N frames (default 10)")
+    _depth_model_arguments(p)
     p.set_defaults(func=cmd_stream)
 
     p = sub.add_parser("demo", help="the whole job on the shipped rig and scene, against the simulator's truth")

@@ -49,7 +49,10 @@ class EdgePipeline:
     def __call__(self, frame_bgr: np.ndarray, **options) -> Reconstruction:
         """One raw frame, (H, W, 3) uint8 BGR at the bundle's frame size -> :class:`Reconstruction`.
 
-        ``options`` go to :func:`reconstruct_frame` (``depth_model``, ``segmentation``, ``measure``, ...).
+        ``options`` go to :func:`reconstruct_frame` (``depth_model``, ``segmentation``, ``measure``, ...). Its
+        default depth model is the pinhole's (3 ms at the default bundle's 360x528 on 2 cores); ``traced``,
+        which ``mirrorstereo reconstruct`` and ``stream`` take where the calibration has a rig fit and which
+        measures the objects better, costs about 70 ms more a frame there (the depth 3 -> 57 ms).
         """
         bundle = self.bundle
         return reconstruct_frame(frame_bgr, bundle.calib, bundle.matcher, bundle.rectifier, refine=self.refiner,

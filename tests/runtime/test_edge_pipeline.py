@@ -92,3 +92,34 @@ def test_stream_over_a_folder_of_three_frames(bundle_dir, tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["f0", "f1", "f2"]
     assert main(["stream", str(frames), "--bundle", str(bundle_dir), "--no-refine", "--limit", "1"]) == 0
     assert "1 frames: median" in capsys.readouterr().out
+
+
+def test_stream_measures_with_the_depth_model_reconstruct_does(frame_path, tmp_path, capsys):
+    """With a rig-fit calibration both commands take the traced depth by default, so one frame's objects come
+    out the same from either; --depth-model pinhole still gives the pinhole's."""
+    from mirrorstereo.rig.calibration import save_calibration
+    from tests.conftest import calibrated
+
+    calib_path = tmp_path / "rig-calib.yaml"
+    save_calibration(calib_path, calibrated("default", fit_rig=True)[1])
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    (frames / "frame.png").write_bytes(frame_path.read_bytes())
+    common = ["--calib", str(calib_path), "--no-refine"]
+    assert main(["reconstruct", str(frame_path), *common, "--out", str(tmp_path / "one")]) == 0
+    assert "depth model traced" in capsys.readouterr().out
+    for model, out in ((None, "stream"), ("pinhole", "pinhole")):
+        flags = [] if model is None else ["--depth-model", model]
+        assert main(["stream", str(frames), *common, *flags, "--out", str(tmp_path / out)]) == 0
+        assert f"depth model {model or 'traced'}" in capsys.readouterr().out
+        assert json.loads((tmp_path / out / "stream.json").read_text())["depth_model"] == (model or "traced")
+
+    def distances(folder):
+        report = json.loads((folder / "report.json").read_text())
+        return [o["distance_mm"] for o in report["objects"]]
+
+    one = distances(tmp_path / "one")
+    assert len(one) == 3
+    assert distances(tmp_path / "stream" / "frame") == pytest.approx(one, rel=1e-6)
+    pinhole = distances(tmp_path / "pinhole" / "frame")
+    assert len(pinhole) == 3 and max(abs(p / t - 1) for p, t in zip(pinhole, one)) > 1e-3

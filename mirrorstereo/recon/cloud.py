@@ -48,7 +48,7 @@ from typing import Literal
 import numpy as np
 
 from mirrorstereo.check import ConfigError, InputError, ValueRangeError, check_positive, check_shape
-from mirrorstereo.recon.traced import left_rays, points_on_rays, traced_points
+from mirrorstereo.recon.traced import left_rays, points_on_rays, traced_depth
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.depth import depth_mirror, depth_pinhole, disparity_pinhole
 from mirrorstereo.rig.spec import RigSpec
@@ -143,7 +143,7 @@ def depth_from_disparity(disparity_px: np.ndarray, valid: np.ndarray, calib: Rig
                              calib.baseline_mm)
     elif model == "traced":
         with np.errstate(invalid="ignore"):
-            depth = traced_points(np.where(true_px > 0, true_px, np.nan), calib)[..., 2]
+            depth = traced_depth(np.where(true_px > 0, true_px, np.nan), calib)
     else:
         raise ConfigError(f"depth model: expected one of {DEPTH_MODELS}, got {model!r}")
     return depth.astype(np.float32)

@@ -108,12 +108,30 @@ def ray_tables(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return tuple(tables)
 
 
-def traced_points(true_disparity_px: np.ndarray, calib: RigCalibration) -> np.ndarray:
-    """(H, W, 3) float64 points of a disparity map of the rectified left view, rectified left camera frame, mm.
+@functools.lru_cache(maxsize=4)
+def _rectified_ray_tables(calib: RigCalibration) -> tuple[np.ndarray, ...]:
+    """:func:`ray_tables` in the rectified left camera frame, flattened by component: (left origin, left
+    direction, right origin, right direction), each (3, H W) float64 mm (H, W the rectified size)."""
+    rotation = calib.left.R_rect @ calib.traced.R  # world -> rectified left, as _to_rectified_left
+    shift = calib.left.R_rect @ np.asarray(calib.traced.t, np.float64)
+    left_o, left_d, right_o, right_d = ray_tables(calib)
+    out = []
+    for table, moved in ((left_o, True), (left_d, False), (right_o, True), (right_d, False)):
+        rays = table.reshape(-1, 3) @ rotation.T + (shift if moved else 0.0)
+        out.append(np.ascontiguousarray(rays.T))
+    return tuple(out)
 
-    The rays come from :func:`ray_tables`; a right pixel between two columns takes the linear blend of their
-    rays (the rays turn smoothly: on the default rig the depth is within 0.01 % of the one traced at the
-    sub-pixel itself, median 5e-7, 20000 random matches; 44 ms for 112 000 matches at 528x360 on 2 cores).
+
+def traced_depth(true_disparity_px: np.ndarray, calib: RigCalibration) -> np.ndarray:
+    """(H, W) float64 depth Z of a disparity map of the rectified left view, rectified left camera frame, mm:
+    each match's two reflected rays (:func:`ray_tables`, carried into that frame once) met at the midpoint of
+    their closest approach.
+
+    A right pixel between two columns takes the linear blend of their rays (the rays turn smoothly: on the
+    default rig the depth is within 0.01 % of the one traced at the sub-pixel itself, median 5e-7, 20000
+    random matches). About 7 ms for the 190 000 pixels of 528x360 on 2 cores (per component, on the rays
+    already in the rectified frame; placing whole (N, 3) points in the world frame and carrying them over
+    took 42 ms).
 
     Args:
         true_disparity_px: (H, W) true disparity, px (matched + ``calib.disparity_offset_px``), NaN where none;
@@ -129,19 +147,36 @@ def traced_points(true_disparity_px: np.ndarray, calib: RigCalibration) -> np.nd
     check_fit(calib)
     width, height = calib.rectified_size
     check_shape(true_disparity_px, (height, width), "true_disparity_px (the calibration's rectified size)")
-    left_o, left_d, right_o, right_d = ray_tables(calib)
-    out = np.full((height, width, 3), np.nan)
-    v, u = np.nonzero(np.isfinite(true_disparity_px))
-    column = u - (true_disparity_px[v, u] - calib.disparity_offset_px)  # the match, right view pixels
+    left_o, left_d, right_o, right_d = _rectified_ray_tables(calib)
+    disparity = np.asarray(true_disparity_px, np.float64).ravel()
+    out = np.full(height * width, np.nan)
+    at = np.flatnonzero(np.isfinite(disparity))
+    column = at % width - (disparity[at] - calib.disparity_offset_px)  # the match, right view pixels
     inside = (column >= 0) & (column <= width - 1)
-    v, u, column = v[inside], u[inside], column[inside]
+    at, column = at[inside], column[inside]
     first = np.minimum(np.floor(column).astype(np.intp), width - 2)
-    w = (column - first)[:, None]
-    origin = (1 - w) * right_o[v, first] + w * right_o[v, first + 1]
-    direction = (1 - w) * right_d[v, first] + w * right_d[v, first + 1]
-    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    out[v, u] = _to_rectified_left(calib, triangulate_rays(left_o[v, u], left_d[v, u], origin, direction))
-    return out
+    w = column - first
+    right = at - at % width + first  # the flat index of the right pixel left of the match
+    def take(table: np.ndarray, index: np.ndarray) -> np.ndarray:
+        return np.take(table, index, axis=1)
+
+    def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.einsum("ij,ij->j", a, b)
+
+    o0, d0 = take(left_o, at), take(left_d, at)
+    o1 = (1 - w) * take(right_o, right) + w * take(right_o, right + 1)
+    d1 = (1 - w) * take(right_d, right) + w * take(right_d, right + 1)
+    d1 /= np.sqrt(dot(d1, d1))
+    # triangulate_rays's midpoint of closest approach, only its Z
+    gap = o0 - o1
+    b, d, e = dot(d0, d1), dot(d0, gap), dot(d1, gap)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = 1.0 - b * b
+        den = np.where(den > 1e-12, den, np.nan)
+        s = (b * e - d) / den
+        t = (e - b * d) / den
+    out[at] = 0.5 * ((o0[2] + s * d0[2]) + (o1[2] + t * d1[2]))
+    return out.reshape(height, width)
 
 
 @functools.lru_cache(maxsize=4)

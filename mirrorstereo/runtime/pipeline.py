@@ -52,7 +52,7 @@ class EdgePipeline:
         ``options`` go to :func:`reconstruct_frame` (``depth_model``, ``segmentation``, ``measure``, ...). Its
         default depth model is the pinhole's (3 ms at the default bundle's 360x528 on 2 cores); ``traced``,
         which ``mirrorstereo reconstruct`` and ``stream`` take where the calibration has a rig fit and which
-        measures the objects better, costs about 70 ms more a frame there (the depth 3 -> 57 ms).
+        measures the objects better, costs about 16 ms more a frame there (the depth 3 -> 19 ms).
         """
         bundle = self.bundle
         return reconstruct_frame(frame_bgr, bundle.calib, bundle.matcher, bundle.rectifier, refine=self.refiner,

@@ -102,6 +102,28 @@ def test_traced_points_of_held_out_corners_match_the_truth():
     assert np.isclose(depth[v, u], expected[0, 2], rtol=1e-6) and np.isnan(depth).sum() == depth.size - 1
 
 
+def test_the_depth_map_blends_the_right_rays_within_a_ten_thousandth_of_tracing_each_match():
+    calib, _ = fitted()
+    width, height = calib.rectified_size
+    rng = np.random.default_rng(3)
+    v, u = rng.integers(0, height, 4000), rng.integers(0, width, 4000)
+    matched = rng.uniform(5.0, 100.0, 4000)  # fractional: the right ray falls between two columns
+    disparity = np.full((height, width), np.nan, np.float32)
+    disparity[v, u] = matched
+    depth = depth_from_disparity(disparity, np.isfinite(disparity), calib, "traced")
+    true_px = disparity[v, u].astype(np.float64) + calib.disparity_offset_px  # a pixel drawn twice keeps one
+    expected = traced_points_at(calib, np.stack([u, v], axis=1).astype(float), true_px)[:, 2]
+    both = np.isfinite(depth[v, u]) & np.isfinite(expected)
+    assert both.sum() > 1000  # most matches land on both mirrors
+    stored = true_px - calib.disparity_offset_px
+    inside = (u - stored >= 0) & (u - stored <= width - 1)  # the match's right pixel in the right view
+    # NaN where the traced ray misses its mirror, and where the match's right pixel leaves the view
+    assert np.array_equal(np.isfinite(depth[v, u])[inside], np.isfinite(expected)[inside])
+    assert np.isnan(depth[v, u][~inside]).all()
+    error = np.abs(depth[v, u][both] / expected[both] - 1)
+    assert error.max() < 1e-4 and np.median(error) < 1e-5, (error.max(), np.median(error))
+
+
 @pytest.mark.parametrize("scale, boards", [(3.0, 20), (6.0, 8)])
 def test_a_design_far_from_the_rig_is_refused(scale, boards):
     # 3x the tolerances (design seed 0, the 20 boards): the fit stalls in a wrong minimum at 0.45 mrad, 1.7x the

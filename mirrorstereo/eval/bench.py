@@ -121,8 +121,9 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
     if bundle_dir is None:
         bundle_dir, temporary = _temporary_bundle(rig, log)
     bundle = Bundle.load(bundle_dir, threads=threads)
-    log(f"bundle {bundle.root}; {threads} thread(s); 1-min load average {os.getloadavg()[0]:.2f} on "
-        f"{os.cpu_count()} cores")
+    depth_model = EdgePipeline(bundle, refine=False).depth_model
+    log(f"bundle {bundle.root}; {threads} thread(s); depth model {depth_model}; "
+        f"1-min load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 
     frame = _rendered_frame(rig, resolve_config)
     rows: dict[str, dict[str, float]] = {}
@@ -221,7 +222,8 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
         model_row = f"  onnxruntime run static {size[0]}x{size[1]}"
     targets = {model_row: 8.0, fast_label: 20.0}
     figures = {
-        "bundle": str(bundle.root), "threads": threads, "repeats": repeats, "frame_size": [fw, fh],
+        "bundle": str(bundle.root), "depth_model": depth_model, "threads": threads, "repeats": repeats,
+        "frame_size": [fw, fh],
         "rectified_size": [w, h], "size": list(size), "cpu": platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
         "peak_rss_mb_edge": round(edge_rss, 1), "edge_torch_free": edge_torch_free,

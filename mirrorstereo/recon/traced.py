@@ -90,9 +90,12 @@ def traced_points_at(calib: RigCalibration, left_px: np.ndarray, true_disparity_
     return _to_rectified_left(calib, world)
 
 
-@functools.lru_cache(maxsize=4)
+RAY_CHUNK = 16384  # pixels traced at once by ray_tables
+
+
 def ray_tables(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The reflected ray of every rectified pixel of both views, once per calibration.
+    """The reflected ray of every rectified pixel of both views (traced afresh: the depth model keeps them in
+    the rectified left frame instead, :func:`_rectified_ray_tables`).
 
     Returns:
         (left origin, left direction, right origin, right direction), each (H, W, 3) float64, world mm
@@ -104,14 +107,19 @@ def ray_tables(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray, np.ndarra
     px = np.stack([u.ravel(), v.ravel()], axis=1)
     tables = []
     for view in (calib.left, calib.right):
-        tables += [a.reshape(height, width, 3) for a in _view_rays(calib, view, px)]
+        # traced in chunks: the tracer's temporaries over all 190 000 pixels of a full view at once took the
+        # edge runtime's peak resident set up by about 50 MB
+        chunks = [_view_rays(calib, view, px[start:start + RAY_CHUNK]) for start in range(0, len(px), RAY_CHUNK)]
+        tables += [np.concatenate(part).reshape(height, width, 3) for part in zip(*chunks)]
     return tuple(tables)
 
 
 @functools.lru_cache(maxsize=4)
 def _rectified_ray_tables(calib: RigCalibration) -> tuple[np.ndarray, ...]:
-    """:func:`ray_tables` in the rectified left camera frame, flattened by component: (left origin, left
-    direction, right origin, right direction), each (3, H W) float64 mm (H, W the rectified size)."""
+    """:func:`ray_tables` in the rectified left camera frame, flattened by component, once per calibration:
+    (left origin, left direction, right origin, right direction), each (3, H W) float64 mm (H, W the
+    rectified size)."""
+    check_fit(calib)
     rotation = calib.left.R_rect @ calib.traced.R  # world -> rectified left, as _to_rectified_left
     shift = calib.left.R_rect @ np.asarray(calib.traced.t, np.float64)
     left_o, left_d, right_o, right_d = ray_tables(calib)
@@ -193,15 +201,14 @@ def left_rays(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray]:
     Raises:
         ConfigError: the calibration has no rig fit.
     """
-    left_o, left_d, _, _ = ray_tables(calib)
-    origin = _to_rectified_left(calib, left_o)
-    direction = left_d @ (calib.left.R_rect @ calib.traced.R).T
+    width, height = calib.rectified_size
+    # views of the cached tables, read only below
+    origin, direction = (table.T.reshape(height, width, 3) for table in _rectified_ray_tables(calib)[:2])
     with np.errstate(invalid="ignore", divide="ignore"):
         slope = direction / direction[..., 2:]
         offset = origin - origin[..., 2:] * slope
     from mirrorstereo.recon.cloud import points_from_pinhole  # here: cloud imports this module
 
-    width, height = calib.rectified_size
     P = calib.left.P_rect
     pinhole = points_from_pinhole(np.ones((height, width)), (P[0, 0], P[1, 1], P[0, 2], P[1, 2]))  # Z = 1
     missing = ~(np.isfinite(offset).all(axis=-1) & np.isfinite(slope).all(axis=-1))

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from mirrorstereo.check import InputError
+from mirrorstereo.recon.cloud import DepthModel
 from mirrorstereo.recon.pipeline import Reconstruction, reconstruct_frame
 from mirrorstereo.runtime.bundle import Bundle, ModelKind
 
@@ -35,11 +36,16 @@ class EdgePipeline:
         bundle: the loaded bundle.
         refine: False: the classical result (no refine model runs).
         model: which refine model (``auto``: the static one at the rectified size).
+        depth_model: None: ``traced`` where the bundle's calibration has a rig fit, else ``pinhole``, as
+            ``mirrorstereo reconstruct`` and ``stream`` take it (the traced depth costs about 16 ms a frame more
+            than the pinhole's at the default bundle's 360x528 on 2 cores, 3 ms at the fast bundle's 180x264).
     """
 
-    def __init__(self, bundle: Bundle, refine: bool = True, model: ModelKind = "auto") -> None:
+    def __init__(self, bundle: Bundle, refine: bool = True, model: ModelKind = "auto",
+                 depth_model: DepthModel | None = None) -> None:
         self.bundle = bundle
         self.refiner = bundle.refiner(model) if refine else None
+        self.depth_model = depth_model or ("traced" if bundle.calib.traced is not None else "pinhole")
 
     @property
     def refine(self) -> bool:
@@ -49,12 +55,11 @@ class EdgePipeline:
     def __call__(self, frame_bgr: np.ndarray, **options) -> Reconstruction:
         """One raw frame, (H, W, 3) uint8 BGR at the bundle's frame size -> :class:`Reconstruction`.
 
-        ``options`` go to :func:`reconstruct_frame` (``depth_model``, ``segmentation``, ``measure``, ...). Its
-        default depth model is the pinhole's (3 ms at the default bundle's 360x528 on 2 cores); ``traced``,
-        which ``mirrorstereo reconstruct`` and ``stream`` take where the calibration has a rig fit and which
-        measures the objects better, costs about 16 ms more a frame there (the depth 3 -> 19 ms).
+        ``options`` go to :func:`reconstruct_frame` (``segmentation``, ``measure``, ``objects``, ...;
+        ``depth_model`` overrides the pipeline's).
         """
         bundle = self.bundle
+        options.setdefault("depth_model", self.depth_model)
         return reconstruct_frame(frame_bgr, bundle.calib, bundle.matcher, bundle.rectifier, refine=self.refiner,
                                  fill=bundle.fill, **options)
 

@@ -53,3 +53,19 @@ def test_the_edge_pipeline_gives_a_dense_refined_disparity_and_a_cloud(bundle):
     data = result.labels >= 0
     assert result.disparity.valid[data].mean() > 0.99 and len(result.cloud) > 0.9 * data.sum()
     assert result.segmented is None and result.object_depth_mm is None  # the fast path segments nothing
+
+
+def test_the_edge_pipeline_takes_the_traced_depth_of_a_rig_fit_calibration(bundle):
+    from mirrorstereo.recon import depth_from_disparity
+
+    assert bundle.calib.traced is not None  # the shipped calibrations carry the rig fit
+    pipeline = EdgePipeline(bundle)
+    assert pipeline.depth_model == "traced"
+    result = pipeline(rendered_frame(), objects=False)
+    assert result.depth_model == "traced"
+    disparity = result.disparity
+    traced = depth_from_disparity(disparity.disparity_px, disparity.valid, bundle.calib, "traced")
+    pinhole = depth_from_disparity(disparity.disparity_px, disparity.valid, bundle.calib, "pinhole")
+    np.testing.assert_allclose(result.depth_mm, traced, rtol=1e-6)
+    assert np.nanmax(np.abs(result.depth_mm / pinhole - 1)) > 1e-3  # not the pinhole's
+    assert EdgePipeline(bundle, depth_model="pinhole")(rendered_frame(), objects=False).depth_model == "pinhole"

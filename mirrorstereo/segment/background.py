@@ -41,6 +41,21 @@ def _design(u: np.ndarray, v: np.ndarray, order: int) -> np.ndarray:
     return np.stack(columns, axis=-1)
 
 
+def _least_squares(A: np.ndarray, values: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(m,) coefficients minimising |A c - values| over the ``rows`` (N,) bool of A (N, m) and values (N,).
+
+    By the normal equations, about twice as fast as ``np.linalg.lstsq`` on the ~100 000 rows of a full-size
+    map: :func:`_design`'s monomials of coordinates normalised to about [-0.75, 0.75] keep their Gram
+    matrix well conditioned (about 3e3 for the cubic), so the coefficients agree with lstsq's to ~1e-12 px.
+    A nearly singular one (rows on a line or a curve too few to pin the surface) falls back to lstsq.
+    """
+    rows_A, rows_values = A[rows], values[rows]
+    gram = rows_A.T @ rows_A
+    if np.linalg.cond(gram) < 1e10:
+        return np.linalg.solve(gram, rows_A.T @ rows_values)
+    return np.linalg.lstsq(rows_A, rows_values, rcond=None)[0]
+
+
 @dataclass(frozen=True, eq=False)
 class BackgroundSurface:
     """d(u, v) = sum_i c_i m_i(u', v'), with u' = (u - w/2) / w, v' = (v - h/2) / w (px, normalised so the
@@ -143,7 +158,7 @@ def fit_background_surface(disparity_px: np.ndarray, valid: np.ndarray, *, order
         inliers = np.abs(values - A @ best) < inlier_px
         if inliers.sum() < m:
             break
-        best = np.linalg.lstsq(A[inliers], values[inliers], rcond=None)[0]
+        best = _least_squares(A, values, inliers)
     fraction = float(np.mean(np.abs(values - A @ best) < inlier_px))
     return BackgroundSurface(best, order, (width, height), fraction)
 
@@ -186,7 +201,7 @@ def refit_background_surface(surface: BackgroundSurface, disparity_px: np.ndarra
         inliers = np.abs(values - predicted) < inlier_px
         if inliers.sum() < A.shape[1]:
             break
-        best = np.linalg.lstsq(A[inliers], values[inliers], rcond=None)[0]
+        best = _least_squares(A, values, inliers)
         predicted = A @ best
     if best is None:
         return surface

@@ -74,6 +74,20 @@ def test_background_refit_on_the_background_pixels_follows_a_cubic_wall():
         refit_background_surface(quadratic, disparity, background, order=4)
 
 
+def test_background_refit_on_pixels_along_one_row_still_follows_that_row():
+    # a cubic in u and v fitted on one row only: its v terms are free (a singular normal matrix), and the
+    # least squares must still give a finite surface through that row's disparities
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    un, vn = (u - W / 2) / W, (v - H / 2) / W
+    wall = (20 + 3 * un - 2 * vn + 5 * un ** 3).astype(np.float32)
+    plane = fit_background_surface(wall, np.ones((H, W), bool), order=1)
+    row = np.zeros((H, W), bool)
+    row[40] = True
+    cubic = refit_background_surface(plane, wall, row, order=3)
+    assert cubic.order == 3 and np.all(np.isfinite(cubic.coefficients))
+    np.testing.assert_allclose(cubic.evaluate((H, W))[40], wall[40], atol=1e-4)
+
+
 def test_watershed_lines_go_to_the_side_whose_colour_they_share():
     # a flat red square on a textured wall with exact disparities: the watershed's line along its
     # outline takes the square's or the wall's label by colour, so the footprint is the square's (1200 px

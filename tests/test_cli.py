@@ -92,6 +92,13 @@ def test_traced_without_a_rig_fit_is_one_line(tmp_path, capsys):
                        "--depth-model", "traced", "--out", tmp_path / "out")
     assert code == 2 and "--fit-rig" in _one_error_line(err)
     assert not (tmp_path / "out").exists()
+    # stream refuses it before reading a frame, with the same line
+    (tmp_path / "frames").mkdir()
+    (tmp_path / "frames" / "f0.png").write_bytes((tmp_path / "frame.png").read_bytes())
+    code, out, err = run(capsys, "stream", tmp_path / "frames", "--calib", tmp_path / "rig-calib.yaml",
+                         "--depth-model", "traced", "--out", tmp_path / "streamed")
+    assert code == 2 and "--fit-rig" in _one_error_line(err) and "stream:" not in out
+    assert not (tmp_path / "streamed").exists()
 
 
 def _one_error_line(err: str) -> str:

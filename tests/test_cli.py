@@ -316,10 +316,12 @@ def _replayed_areas_are_the_checks(folder, rows):
     replayed = replay_areas(folder)
     assert [(r.seed, r.kind) for r in replayed] == [(1, row["kind"]) for row in rows]
     assert [r.error for r in replayed] == pytest.approx([row["budget"]["measured"]["area"] for row in rows], abs=1e-9)
-    # another surface: the secant off changes every area; the measured points themselves, as with no surface
-    flat = replay_areas(folder, functools.partial(object_surface, config=SurfaceConfig(secant_px=0)))
-    assert all(abs(a.error - b.error) > 1e-4 for a, b in zip(flat, replayed))
-    raw = replay_areas(folder, lambda depth, labels, focal: depth)
+    # another surface (no flat-faced objects taken on their planes): the secant off changes every area; the
+    # measured points themselves, as with no surface
+    quadric = MeasureConfig(faces=None)
+    flat = replay_areas(folder, functools.partial(object_surface, config=SurfaceConfig(secant_px=0)), quadric)
+    assert all(abs(a.error - b.error) > 1e-4 for a, b in zip(flat, replay_areas(folder, measure=quadric)))
+    raw = replay_areas(folder, lambda depth, labels, focal: depth, quadric)
     assert [r.error for r in raw] == [r.error for r in replay_areas(folder, measure=MeasureConfig(surface=None))]
     # segmented again with the check's own settings (its matcher's: the defaults), the same labels and areas;
     # without GrabCut, other labels

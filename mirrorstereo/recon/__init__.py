@@ -9,11 +9,13 @@ from mirrorstereo.recon.cloud import (
     depth_from_disparity,
     max_disparity_px,
     mirror_focal_mm,
+    pixel_rays,
     point_cloud,
     points_from_depth,
     points_from_pinhole,
     sensor_pitch_mm,
 )
+from mirrorstereo.recon.faces import FacesConfig, faces_surface
 from mirrorstereo.recon.measure import (MeasureConfig, ObjectMeasurement, ObjectReconstruction, measure_objects,
                                         planar_wall_depth, reconstruct_objects, triangle_areas)
 from mirrorstereo.recon.pipeline import Reconstruction, reconstruct_frame
@@ -22,6 +24,7 @@ from mirrorstereo.recon.surface import SurfaceConfig, object_surface
 __all__ = [
     "DEPTH_MODELS",
     "DepthModel",
+    "FacesConfig",
     "MeasureConfig",
     "NEAR_MM",
     "ObjectMeasurement",
@@ -30,10 +33,12 @@ __all__ = [
     "Reconstruction",
     "SurfaceConfig",
     "depth_from_disparity",
+    "faces_surface",
     "max_disparity_px",
     "measure_objects",
     "mirror_focal_mm",
     "object_surface",
+    "pixel_rays",
     "planar_wall_depth",
     "point_cloud",
     "points_from_depth",

@@ -170,6 +170,39 @@ def points_from_depth(depth_mm: np.ndarray, calib: RigCalibration, model: DepthM
     return points_from_pinhole(depth_mm, (P[0, 0], P[1, 1], P[0, 2], P[1, 2]))
 
 
+def pixel_rays(calib: RigCalibration, model: DepthModel = "pinhole") -> tuple[np.ndarray, np.ndarray]:
+    """Each rectified left pixel's ray as :func:`points_from_depth` places its points: (offset (H, W, 3),
+    slope (H, W, 3)) float32, the point at depth Z being offset + Z slope, mm; (H, W) the rectified size.
+
+    ``traced``: the traced rays (:func:`~mirrorstereo.recon.traced.left_rays`); the others: the pinhole's,
+    offset 0 and slope ((u - cx) / fx, (v - cy) / fy, 1).
+
+    Example:
+        >>> from mirrorstereo.rig.calibration import RigCalibration, ViewCalibration
+        >>> K = np.array([[100.0, 0, 40], [0, 100, 30], [0, 0, 1]])
+        >>> P = np.hstack([K, np.zeros((3, 1))])
+        >>> view = ViewCalibration(mirror=0, K=K, dist=np.zeros(5), R_rect=np.eye(3), P_rect=P)
+        >>> calib = RigCalibration((80, 60), (80, 60), view, view, np.eye(3), [-100.0, 0, 0], np.eye(4))
+        >>> offset, slope = pixel_rays(calib)
+        >>> depth = np.full((60, 80), 500.0, np.float32)
+        >>> bool(np.allclose(offset + depth[..., None] * slope, points_from_depth(depth, calib)))
+        True
+    """
+    if model == "traced":
+        return left_rays(calib)
+    P = calib.left.P_rect
+    width, height = calib.rectified_size
+    return pinhole_rays((P[0, 0], P[1, 1], P[0, 2], P[1, 2]), (height, width))
+
+
+def pinhole_rays(intrinsics_px: tuple[float, float, float, float],
+                 shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A pinhole view's rays as :func:`pixel_rays` gives them: (offset (H, W, 3) zeros, slope (H, W, 3)
+    ((u - cx) / fx, (v - cy) / fy, 1)) float32, for ``intrinsics_px`` (fx, fy, cx, cy) and ``shape`` (H, W)."""
+    slope = points_from_pinhole(np.ones(shape, np.float32), intrinsics_px)
+    return np.zeros_like(slope), slope
+
+
 def points_from_pinhole(depth_mm: np.ndarray, intrinsics_px: tuple[float, float, float, float]) -> np.ndarray:
     """(H, W, 3) float32 points (X, Y, Z) of a depth map through a pinhole view, mm; NaN where Z is.
 

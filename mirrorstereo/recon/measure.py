@@ -54,7 +54,9 @@ import numpy as np
 from mirrorstereo.check import ValueRangeError, check_shape
 from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.subpixel import correct_pixel_locking
-from mirrorstereo.recon.cloud import DepthModel, depth_from_disparity, finite_points, points_from_depth
+from mirrorstereo.recon.cloud import (DepthModel, depth_from_disparity, finite_points, pixel_rays,
+                                      points_from_depth)
+from mirrorstereo.recon.faces import FacesConfig, faces_surface
 from mirrorstereo.recon.surface import SurfaceConfig, object_surface
 from mirrorstereo.recon.traced import left_rays
 from mirrorstereo.rig.calibration import RigCalibration
@@ -78,6 +80,9 @@ class MeasureConfig:
         surface: the area is triangulated on each object's smoothed, rim-completed surface
             (:func:`~mirrorstereo.recon.surface.object_surface`, these settings); None: on its measured
             points. Distance, volume and box stay on the measured points.
+        faces: where an object's measured points lie on a few planes meeting at large angles (a box), its
+            area is triangulated on those planes instead (:func:`~mirrorstereo.recon.faces.faces_surface`,
+            these settings); None: every object on ``surface``. Read only with ``surface`` set.
         pixel_locking: the objects' disparity gets :func:`~mirrorstereo.match.correct_pixel_locking` before
             their depth (all their measurements).
         wall_plane_band, wall_plane_share: the volumes close against a plane fitted in 3D to the points
@@ -95,6 +100,7 @@ class MeasureConfig:
     min_points: int = 10
     fill_sigma_px: float = 1.5
     surface: SurfaceConfig | None = SurfaceConfig()
+    faces: FacesConfig | None = FacesConfig()
     pixel_locking: bool = True
     wall_plane_band: float = 0.01
     wall_plane_share: float = 0.9
@@ -441,14 +447,15 @@ def _plane_depth(calib: RigCalibration, depth_model: DepthModel, shape: tuple[in
 def area_points(depth_mm: np.ndarray, labels: np.ndarray, calib: RigCalibration,
                 config: MeasureConfig = MeasureConfig(), model: DepthModel = "pinhole") -> np.ndarray | None:
     """The points :func:`measure_objects` triangulates the objects' areas on (its ``area_points_mm``): those of
-    :func:`~mirrorstereo.recon.surface.object_surface` of ``depth_mm``, or None where ``config.surface`` is
+    :func:`~mirrorstereo.recon.surface.object_surface` of ``depth_mm``, the flat-faced objects' on their planes
+    (:func:`~mirrorstereo.recon.faces.faces_surface`, ``config.faces``), or None where ``config.surface`` is
     None (the measured points themselves).
 
     Args:
         depth_mm: (h, w) float depth of the rectified left view, mm, NaN where none.
         labels: (h, w) int: objects 1..N, 0 background, negative no data.
         calib: the rig's calibration (the rectified left view's rays and focal length).
-        config: see :class:`MeasureConfig` (``surface``).
+        config: see :class:`MeasureConfig` (``surface``, ``faces``).
         model: the depth model ``depth_mm`` came from, which places the points (:func:`points_from_depth`).
 
     Example:
@@ -470,7 +477,10 @@ def area_points(depth_mm: np.ndarray, labels: np.ndarray, calib: RigCalibration,
     if config.surface is None:
         return None
     P = calib.left.P_rect
-    return points_from_depth(object_surface(depth_mm, labels, (P[0, 0], P[1, 1]), config.surface), calib, model)
+    surface = object_surface(depth_mm, labels, (P[0, 0], P[1, 1]), config.surface)
+    if config.faces is not None:
+        surface = faces_surface(depth_mm, surface, labels, pixel_rays(calib, model), config.faces)
+    return points_from_depth(surface, calib, model)
 
 
 @dataclass(frozen=True, eq=False)

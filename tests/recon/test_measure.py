@@ -479,6 +479,28 @@ def test_the_main_jobs_volumes_close_against_the_wall_as_a_plane():
         MeasureConfig(wall_plane_band=0.0)
 
 
+def test_the_main_jobs_box_takes_its_area_on_its_faces_planes():
+    # Development seed 150's box: on the quadric surface its area came out -9.4 % (the quadric rounds the
+    # edges where its faces meet, the rim's profile continues the front face over a narrow side face). Its
+    # measured points lie on planes at right angles (recon.faces), and on those it is within 1 % (-9.4 and
+    # -0.5 % with the test's calibration). The sphere and the cylinder hold no such planes and keep theirs.
+    from mirrorstereo.eval.objects import scene_object_errors
+    from mirrorstereo.recon import MeasureConfig
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+
+    rig, calib, pose, maps, rectifier = _setup()
+    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
+    rows = {}
+    for name, measure in (("quadric", MeasureConfig(faces=None)), ("faces", MeasureConfig())):
+        rows[name] = {r.kind: r.errors["traced"] for r in scene_object_errors(
+            150, rig, calib, pose, rectifier, matcher, depth_models=("traced",), measure=measure)}
+    assert rows["quadric"]["box"]["area"] < -0.06, rows
+    assert abs(rows["faces"]["box"]["area"]) <= 0.02, rows
+    for kind in ("sphere", "cylinder"):
+        assert rows["faces"][kind] == rows["quadric"][kind]
+    assert rows["faces"]["box"]["volume"] == rows["quadric"]["box"]["volume"]  # the area only
+
+
 def _traced_arrays_replay_the_checks_areas(folder, rows):
     """The traced model's points lie on its rays, which the arrays' folder keeps once (left_rays.npz)."""
     from mirrorstereo.check import InputError

@@ -556,7 +556,7 @@ def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = No
         if digest and digest not in rays:
             rays[digest] = _load_rays(path, Path(folder), digest)
         if surface_depth is not None and measure.faces is not None:  # as area_points, on the saved rays
-            pixel = rays[digest] if digest else pinhole_rays(intrinsics, depth.shape)
+            pixel = rays[digest] if digest else pinhole_rays(tuple(map(float, intrinsics)), depth.shape)
             surface_depth = faces_surface(depth, surface_depth, labels, pixel, measure.faces)
 
         def placed(depth_mm: np.ndarray) -> np.ndarray:  # as points_from_depth with the saved depth model

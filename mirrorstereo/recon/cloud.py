@@ -41,6 +41,7 @@ Example:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -192,15 +193,20 @@ def pixel_rays(calib: RigCalibration, model: DepthModel = "pinhole") -> tuple[np
         return left_rays(calib)
     P = calib.left.P_rect
     width, height = calib.rectified_size
-    return pinhole_rays((P[0, 0], P[1, 1], P[0, 2], P[1, 2]), (height, width))
+    return pinhole_rays((float(P[0, 0]), float(P[1, 1]), float(P[0, 2]), float(P[1, 2])), (height, width))
 
 
+@functools.lru_cache(maxsize=4)
 def pinhole_rays(intrinsics_px: tuple[float, float, float, float],
                  shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """A pinhole view's rays as :func:`pixel_rays` gives them: (offset (H, W, 3) zeros, slope (H, W, 3)
-    ((u - cx) / fx, (v - cy) / fy, 1)) float32, for ``intrinsics_px`` (fx, fy, cx, cy) and ``shape`` (H, W)."""
+    ((u - cx) / fx, (v - cy) / fy, 1)) float32, for ``intrinsics_px`` (fx, fy, cx, cy) and ``shape`` (H, W);
+    made once per view and read only."""
     slope = points_from_pinhole(np.ones(shape, np.float32), intrinsics_px)
-    return np.zeros_like(slope), slope
+    offset = np.zeros_like(slope)
+    for array in (offset, slope):
+        array.setflags(write=False)
+    return offset, slope
 
 
 def points_from_pinhole(depth_mm: np.ndarray, intrinsics_px: tuple[float, float, float, float]) -> np.ndarray:

@@ -58,7 +58,6 @@ from mirrorstereo.recon.cloud import (DepthModel, depth_from_disparity, finite_p
                                       points_from_depth)
 from mirrorstereo.recon.faces import FacesConfig, faces_surface
 from mirrorstereo.recon.surface import SurfaceConfig, object_surface
-from mirrorstereo.recon.traced import left_rays
 from mirrorstereo.rig.calibration import RigCalibration
 from mirrorstereo.rig.spec import RigSpec
 from mirrorstereo.segment import WatershedConfig, segment_objects, view_data_mask
@@ -423,24 +422,13 @@ def planar_wall_depth(depth_mm: np.ndarray, background: np.ndarray, calib: RigCa
 
 def _plane_depth(calib: RigCalibration, depth_model: DepthModel, shape: tuple[int, int], centre_mm: np.ndarray,
                  normal: np.ndarray) -> np.ndarray:
-    """(H, W) float32 depth at which each pixel's ray (:func:`~mirrorstereo.recon.points_from_depth`'s) meets
-    the plane through ``centre_mm`` (3,) with unit ``normal`` (3,), mm; NaN where it meets none in front.
-    """
+    """(H, W) float32 depth at which each pixel's ray (:func:`~mirrorstereo.recon.pixel_rays`) meets the plane
+    through ``centre_mm`` (3,) with unit ``normal`` (3,), mm; NaN where it meets none in front."""
+    offset, slope = pixel_rays(calib, depth_model)
+    check_shape(offset, (*shape, 3), "depth_mm (the calibration's rectified size)")
     # each pixel's ray X = offset + Z slope meets the plane at Z = (centre - offset) . n / (slope . n)
-    if depth_model == "traced":
-        offset, slope = left_rays(calib)
-        check_shape(offset, (*shape, 3), "depth_mm (the calibration's rectified size)")
-        along = slope @ normal
-        ahead = centre_mm @ normal - offset @ normal
-    else:  # the pinhole's rays: offset 0, slope ((u - cx) / fx, (v - cy) / fy, 1)
-        fx, fy, cx, cy = (float(x) for x in (calib.left.P_rect[0, 0], calib.left.P_rect[1, 1],
-                                             calib.left.P_rect[0, 2], calib.left.P_rect[1, 2]))
-        height, width = shape
-        along = (normal[0] * (np.arange(width) - cx) / fx)[None, :] \
-            + (normal[1] * (np.arange(height) - cy) / fy)[:, None] + normal[2]
-        ahead = np.full(shape, centre_mm @ normal)
     with np.errstate(divide="ignore", invalid="ignore"):
-        z = ahead / along
+        z = (centre_mm @ normal - offset @ normal) / (slope @ normal)
     return np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
 
 

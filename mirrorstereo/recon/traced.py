@@ -196,7 +196,8 @@ def left_rays(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray]:
     ((u - cx) / fx, (v - cy) / fy, 1)): those pixels have no traced depth anyway.
 
     Returns:
-        (offset (H, W, 3) float32 mm, slope (H, W, 3) float32 mm per mm of depth); (H, W) the rectified size.
+        (offset (H, W, 3) float32 mm, slope (H, W, 3) float32 mm per mm of depth), read only (cached); (H, W)
+        the rectified size.
 
     Raises:
         ConfigError: the calibration has no rig fit.
@@ -214,7 +215,10 @@ def left_rays(calib: RigCalibration) -> tuple[np.ndarray, np.ndarray]:
     missing = ~(np.isfinite(offset).all(axis=-1) & np.isfinite(slope).all(axis=-1))
     offset[missing], slope[missing] = 0.0, pinhole[missing]
     offset[..., 2], slope[..., 2] = 0.0, 1.0
-    return offset.astype(np.float32), slope.astype(np.float32)
+    out = offset.astype(np.float32), slope.astype(np.float32)
+    for array in out:  # cached: read only
+        array.setflags(write=False)
+    return out
 
 
 def points_on_rays(depth_mm: np.ndarray, offset_mm: np.ndarray, slope: np.ndarray) -> np.ndarray:

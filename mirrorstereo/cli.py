@@ -267,10 +267,11 @@ def cmd_reconstruct(args: argparse.Namespace) -> None:
 def _depth_model(args: argparse.Namespace, calib: RigCalibration) -> RigSpec | None:
     """Settle ``args.depth_model`` (None: ``traced`` where the calibration has a rig fit, else ``pinhole``) and
     return the rig spec the mirror formula needs (None for the other models)."""
+    from mirrorstereo.recon import default_depth_model
     from mirrorstereo.recon.traced import check_fit
 
     if args.depth_model is None:
-        args.depth_model = "traced" if calib.traced is not None else "pinhole"
+        args.depth_model = default_depth_model(calib)
     if args.depth_model == "traced":
         check_fit(calib)  # before any frame is read
     return _load_rig(args.rig) if args.depth_model == "mirror" else None

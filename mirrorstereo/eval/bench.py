@@ -111,6 +111,7 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
     from mirrorstereo.config import resolve_config
     from mirrorstereo.match import fill_holes, match
     from mirrorstereo.match.refine_input import OUTPUT_NAME, network_inputs
+    from mirrorstereo.recon import default_depth_model
     from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
     from mirrorstereo.runtime.pipeline import EdgePipeline
 
@@ -121,7 +122,7 @@ def bench_pipeline(bundle_dir=None, size: tuple[int, int] = (320, 240), repeats:
     if bundle_dir is None:
         bundle_dir, temporary = _temporary_bundle(rig, log)
     bundle = Bundle.load(bundle_dir, threads=threads)
-    depth_model = EdgePipeline(bundle, refine=False).depth_model
+    depth_model = default_depth_model(bundle.calib)  # the one EdgePipeline takes below
     log(f"bundle {bundle.root}; {threads} thread(s); depth model {depth_model}; "
         f"1-min load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 

@@ -171,6 +171,18 @@ def points_from_depth(depth_mm: np.ndarray, calib: RigCalibration, model: DepthM
     return points_from_pinhole(depth_mm, (P[0, 0], P[1, 1], P[0, 2], P[1, 2]))
 
 
+def default_depth_model(calib: RigCalibration) -> DepthModel:
+    """The depth model the commands and the edge pipeline take unless told: ``traced`` where the calibration
+    has a rig fit (``calib.traced``), else ``pinhole``.
+
+    Example:
+        >>> from types import SimpleNamespace
+        >>> default_depth_model(SimpleNamespace(traced=None)), default_depth_model(SimpleNamespace(traced=object()))
+        ('pinhole', 'traced')
+    """
+    return "traced" if calib.traced is not None else "pinhole"
+
+
 def pixel_rays(calib: RigCalibration, model: DepthModel = "pinhole") -> tuple[np.ndarray, np.ndarray]:
     """Each rectified left pixel's ray as :func:`points_from_depth` places its points: (offset (H, W, 3),
     slope (H, W, 3)) float32, the point at depth Z being offset + Z slope, mm; (H, W) the rectified size.

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from mirrorstereo.check import InputError
-from mirrorstereo.recon.cloud import DepthModel
+from mirrorstereo.recon.cloud import DepthModel, default_depth_model
 from mirrorstereo.recon.pipeline import Reconstruction, reconstruct_frame
 from mirrorstereo.runtime.bundle import Bundle, ModelKind
 
@@ -45,7 +45,7 @@ class EdgePipeline:
                  depth_model: DepthModel | None = None) -> None:
         self.bundle = bundle
         self.refiner = bundle.refiner(model) if refine else None
-        self.depth_model = depth_model or ("traced" if bundle.calib.traced is not None else "pinhole")
+        self.depth_model = depth_model or default_depth_model(bundle.calib)
 
     @property
     def refine(self) -> bool:

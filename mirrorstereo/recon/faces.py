@@ -204,17 +204,18 @@ def faces_surface(depth_mm: np.ndarray, surface_mm: np.ndarray, labels: np.ndarr
     check_shape(slope, (*depth_mm.shape, 3), "rays slope")
     out = np.array(surface_mm, np.float32)
     rng = np.random.default_rng(config.seed)
-    measured = np.isfinite(depth_mm)
+    depth = np.asarray(depth_mm, np.float64)
+    measured = np.isfinite(depth)
     for label in np.unique(labels[labels > 0]):  # a loop over objects
         own = labels == label
         use = own & measured
-        points = offset[use] + np.asarray(depth_mm, np.float64)[use][:, None] * slope[use]
+        points = offset[use] + depth[use][:, None] * slope[use]
         planes = object_planes(points, config, rng)
         if planes is None:
             continue
         o, s = offset[own].astype(np.float64), slope[own].astype(np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
             # where the ray meets each plane; behind the camera (the plane faces away) is negative
-            depth = np.max([((centre - o) @ normal) / (s @ normal) for centre, normal in planes], axis=0)
-        out[own] = np.where(np.isfinite(depth) & (depth > 0), depth, out[own])
+            entry = np.max([((centre - o) @ normal) / (s @ normal) for centre, normal in planes], axis=0)
+        out[own] = np.where(np.isfinite(entry) & (entry > 0), entry, out[own])
     return out

@@ -515,7 +515,8 @@ def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = No
         surface: ``(depth_mm (H, W), labels (H, W), (fx, fy) px) -> (H, W) depth mm`` the area is triangulated
             on (e.g. :func:`~mirrorstereo.recon.object_surface` with other settings, through
             ``functools.partial``); None: ``measure.surface``'s (the measured points where that is None).
-            The flat-faced objects then take their planes (``measure.faces``, as the check does).
+            The flat-faced objects then take their planes and the cylinders their cylinders (``measure.faces``,
+            ``measure.cylinders``, as the check does).
         measure: the measurement settings; its ``max_slope_deg`` must be the one the truth was saved with.
         segmentation: None: the saved labels; watershed settings: the objects segmented again with them
             (:func:`~mirrorstereo.segment.segment_objects` on the saved view and the disparity the check
@@ -555,9 +556,9 @@ def replay_areas(folder: str | os.PathLike, surface: SurfaceFunction | None = No
         digest = str(data["rays_sha256"]) if "rays_sha256" in data else ""
         if digest and digest not in rays:
             rays[digest] = _load_rays(path, Path(folder), digest)
-        if surface_depth is not None and measure.faces is not None:  # as area_points, on the saved rays
+        if surface_depth is not None and (measure.faces, measure.cylinders) != (None, None):  # as area_points
             pixel = rays[digest] if digest else pinhole_rays(tuple(map(float, intrinsics)), depth.shape)
-            surface_depth = faces_surface(depth, surface_depth, labels, pixel, measure.faces)
+            surface_depth = faces_surface(depth, surface_depth, labels, pixel, measure.faces, measure.cylinders)
 
         def placed(depth_mm: np.ndarray) -> np.ndarray:  # as points_from_depth with the saved depth model
             return points_on_rays(depth_mm, *rays[digest]) if digest else points_from_pinhole(depth_mm, intrinsics)

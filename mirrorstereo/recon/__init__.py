@@ -16,6 +16,7 @@ from mirrorstereo.recon.cloud import (
     points_from_pinhole,
     sensor_pitch_mm,
 )
+from mirrorstereo.recon.cylinders import Cylinder, CylinderConfig, cylinder_depth, object_cylinder
 from mirrorstereo.recon.faces import FacesConfig, faces_surface
 from mirrorstereo.recon.measure import (MeasureConfig, ObjectMeasurement, ObjectReconstruction, measure_objects,
                                         planar_wall_depth, reconstruct_objects, triangle_areas)
@@ -23,6 +24,8 @@ from mirrorstereo.recon.pipeline import Reconstruction, reconstruct_frame
 from mirrorstereo.recon.surface import SurfaceConfig, object_surface
 
 __all__ = [
+    "Cylinder",
+    "CylinderConfig",
     "DEPTH_MODELS",
     "DepthModel",
     "FacesConfig",
@@ -33,12 +36,14 @@ __all__ = [
     "PointCloud",
     "Reconstruction",
     "SurfaceConfig",
+    "cylinder_depth",
     "default_depth_model",
     "depth_from_disparity",
     "faces_surface",
     "max_disparity_px",
     "measure_objects",
     "mirror_focal_mm",
+    "object_cylinder",
     "object_surface",
     "pixel_rays",
     "planar_wall_depth",

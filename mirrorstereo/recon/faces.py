@@ -58,9 +58,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from mirrorstereo.check import check_shape
+from mirrorstereo.recon.cylinders import CylinderConfig, cylinder_depth, object_cylinder
+from mirrorstereo.recon.ransac import ransac_plane
 
-SCORED_POINTS = 2000  # RANSAC scores each hypothesis on a random subset of this many of the object's points
 MIN_FACE_POINTS = 200  # an object with fewer measured points keeps its quadric surface
+CYLINDER_PLANES = 2  # objects on at most this many planes are tried as cylinders too (faces_surface)
 
 
 @dataclass(frozen=True)
@@ -112,36 +114,6 @@ class FacesConfig:
                              f"{self.steep_band_factor}, {self.steep_min_share}")
 
 
-def _refit(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(centre (3,), unit normal (3,)) of the total-least-squares plane of points (N, 3)."""
-    centre = points.mean(axis=0)
-    return centre, np.linalg.svd(points - centre, full_matrices=False)[2][2]
-
-
-def _ransac_plane(points: np.ndarray, half_width: float, config: FacesConfig, rng: np.random.Generator):
-    """The plane most of ``points`` (N, 3) lie within ``half_width`` of: (centre, normal, inliers (N,) bool),
-    the best of ``config.hypotheses`` three-point planes refitted on its inliers three times."""
-    picks = rng.integers(0, len(points), (config.hypotheses, 3))
-    a, b, c = points[picks[:, 0]], points[picks[:, 1]], points[picks[:, 2]]
-    normals = np.cross(b - a, c - a)
-    norm = np.linalg.norm(normals, axis=1)
-    usable = norm > 1e-9
-    normals, a = normals[usable] / norm[usable, None], a[usable]
-    if len(a) == 0:
-        return None
-    scored = points[rng.choice(len(points), min(len(points), SCORED_POINTS), replace=False)]
-    distance = np.abs(scored @ normals.T - np.einsum("hk,hk->h", normals, a)[None, :])  # (scored, hypotheses)
-    best = int(np.argmax((distance < half_width).sum(axis=0)))
-    inliers = np.abs((points - a[best]) @ normals[best]) < half_width
-    centre, normal = a[best], normals[best]
-    for _ in range(3):
-        if inliers.sum() < 3:
-            break
-        centre, normal = _refit(points[inliers])
-        inliers = np.abs((points - centre) @ normal) < half_width
-    return centre, normal, inliers
-
-
 def object_planes(points_mm: np.ndarray, config: FacesConfig = FacesConfig(),
                   rng: np.random.Generator | None = None) -> list[tuple[np.ndarray, np.ndarray]] | None:
     """The planes (centre (3,), unit normal (3,)) mm of one object's measured points (N, 3) mm, or None
@@ -158,7 +130,7 @@ def object_planes(points_mm: np.ndarray, config: FacesConfig = FacesConfig(),
     for _ in range(config.max_planes):
         if left.sum() < max(least, 3):
             break
-        found = _ransac_plane(points[left], half_width, config, rng)
+        found = ransac_plane(points[left], half_width, config.hypotheses, rng)
         if found is None or found[2].sum() < least:
             break
         centre, normal, inliers = found
@@ -168,7 +140,7 @@ def object_planes(points_mm: np.ndarray, config: FacesConfig = FacesConfig(),
         return None
     steep = config.steep_min_share * len(points)
     if config.steep_band_factor > 0 and len(planes) < config.max_planes and left.sum() >= max(steep, 3):
-        found = _ransac_plane(points[left], config.steep_band_factor * half_width, config, rng)
+        found = ransac_plane(points[left], config.steep_band_factor * half_width, config.hypotheses, rng)
         if found is not None and found[2].sum() >= steep and _least_angle_deg([*planes, found[:2]]) >= \
                 config.min_angle_deg:
             planes.append(found[:2])
@@ -185,8 +157,15 @@ def _least_angle_deg(planes: list[tuple[np.ndarray, np.ndarray]]) -> float:
 
 
 def faces_surface(depth_mm: np.ndarray, surface_mm: np.ndarray, labels: np.ndarray,
-                  rays: tuple[np.ndarray, np.ndarray], config: FacesConfig = FacesConfig()) -> np.ndarray:
-    """(H, W) float32 ``surface_mm`` with each flat-faced object's label taking its planes' depth, mm.
+                  rays: tuple[np.ndarray, np.ndarray], config: FacesConfig | None = FacesConfig(),
+                  cylinders: CylinderConfig | None = None) -> np.ndarray:
+    """(H, W) float32 ``surface_mm`` with each flat-faced object's label taking its planes' depth, and with
+    ``cylinders`` each object that makes a cylinder (:mod:`~mirrorstereo.recon.cylinders`) its cylinder's, mm.
+
+    An object on at most two planes is tried as a cylinder first: a cylinder whose side shows as a narrow
+    strip makes two planes at right angles too (seeds 100-199 and 400-499, saved arrays: cylinders 89 -> 91
+    and 89 -> 91 of 100 within 5 %, boxes 80 -> 79 and 72 -> 73; trying those with three planes too cost 5
+    boxes on 100-199).
 
     Args:
         depth_mm: (H, W) float measured depth, mm, NaN where none: the planes are fitted to its points.
@@ -194,7 +173,8 @@ def faces_surface(depth_mm: np.ndarray, surface_mm: np.ndarray, labels: np.ndarr
         labels: (H, W) int: objects 1..N, 0 background, negative no data.
         rays: (offset (H, W, 3), slope (H, W, 3)): each pixel's ray X = offset + Z slope, mm
             (:func:`~mirrorstereo.recon.pixel_rays`).
-        config: see :class:`FacesConfig`.
+        config: see :class:`FacesConfig`; None: no object is taken on planes.
+        cylinders: see :class:`~mirrorstereo.recon.cylinders.CylinderConfig`; None: no object on a cylinder.
     """
     check_shape(depth_mm, ("H", "W"), "depth_mm")
     for name, array in (("surface_mm", surface_mm), ("labels", labels)):
@@ -203,19 +183,27 @@ def faces_surface(depth_mm: np.ndarray, surface_mm: np.ndarray, labels: np.ndarr
     check_shape(offset, (*depth_mm.shape, 3), "rays offset")
     check_shape(slope, (*depth_mm.shape, 3), "rays slope")
     out = np.array(surface_mm, np.float32)
-    rng = np.random.default_rng(config.seed)
+    rng = None if config is None else np.random.default_rng(config.seed)
     depth = np.asarray(depth_mm, np.float64)
     measured = np.isfinite(depth)
     for label in np.unique(labels[labels > 0]):  # a loop over objects
         own = labels == label
         use = own & measured
         points = offset[use] + depth[use][:, None] * slope[use]
-        planes = object_planes(points, config, rng)
-        if planes is None:
-            continue
+        planes = None if config is None else object_planes(points, config, rng)
         o, s = offset[own].astype(np.float64), slope[own].astype(np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # where the ray meets each plane; behind the camera (the plane faces away) is negative
-            entry = np.max([((centre - o) @ normal) / (s @ normal) for centre, normal in planes], axis=0)
+        cylinder = None
+        if cylinders is not None and (planes is None or len(planes) <= CYLINDER_PLANES):
+            # each object's own samples: its fit does not depend on the other objects in the frame
+            cylinder = object_cylinder(points, s.mean(axis=0), cylinders,
+                                       np.random.default_rng((cylinders.seed, int(label))))
+        if cylinder is not None:
+            entry = cylinder_depth(cylinder, o, s)
+        elif planes is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                # where the ray meets each plane; behind the camera (the plane faces away) is negative
+                entry = np.max([((centre - o) @ normal) / (s @ normal) for centre, normal in planes], axis=0)
+        else:
+            continue
         out[own] = np.where(np.isfinite(entry) & (entry > 0), entry, out[own])
     return out

@@ -56,6 +56,7 @@ from mirrorstereo.match.disparity import Disparity
 from mirrorstereo.match.subpixel import correct_pixel_locking
 from mirrorstereo.recon.cloud import (DepthModel, depth_from_disparity, finite_points, pixel_rays,
                                       points_from_depth)
+from mirrorstereo.recon.cylinders import CylinderConfig
 from mirrorstereo.recon.faces import FacesConfig, faces_surface
 from mirrorstereo.recon.surface import SurfaceConfig, object_surface
 from mirrorstereo.rig.calibration import RigCalibration
@@ -82,6 +83,9 @@ class MeasureConfig:
         faces: where an object's measured points lie on a few planes meeting at large angles (a box), its
             area is triangulated on those planes instead (:func:`~mirrorstereo.recon.faces.faces_surface`,
             these settings); None: every object on ``surface``. Read only with ``surface`` set.
+        cylinders: where the points of an object the faces did not take make a cap and a round side, its
+            area is triangulated on the fitted cylinder (:mod:`~mirrorstereo.recon.cylinders`, these
+            settings); None: those objects on ``surface``. Read only with ``surface`` set.
         pixel_locking: the objects' disparity gets :func:`~mirrorstereo.match.correct_pixel_locking` before
             their depth (all their measurements).
         wall_plane_band, wall_plane_share: the volumes close against a plane fitted in 3D to the points
@@ -100,6 +104,7 @@ class MeasureConfig:
     fill_sigma_px: float = 1.5
     surface: SurfaceConfig | None = SurfaceConfig()
     faces: FacesConfig | None = FacesConfig()
+    cylinders: CylinderConfig | None = CylinderConfig()
     pixel_locking: bool = True
     wall_plane_band: float = 0.01
     wall_plane_share: float = 0.9
@@ -436,14 +441,14 @@ def area_points(depth_mm: np.ndarray, labels: np.ndarray, calib: RigCalibration,
                 config: MeasureConfig = MeasureConfig(), model: DepthModel = "pinhole") -> np.ndarray | None:
     """The points :func:`measure_objects` triangulates the objects' areas on (its ``area_points_mm``): those of
     :func:`~mirrorstereo.recon.surface.object_surface` of ``depth_mm``, the flat-faced objects' on their planes
-    (:func:`~mirrorstereo.recon.faces.faces_surface`, ``config.faces``), or None where ``config.surface`` is
-    None (the measured points themselves).
+    and the cylinders' on their cylinders (:func:`~mirrorstereo.recon.faces.faces_surface`, ``config.faces``,
+    ``config.cylinders``), or None where ``config.surface`` is None (the measured points themselves).
 
     Args:
         depth_mm: (h, w) float depth of the rectified left view, mm, NaN where none.
         labels: (h, w) int: objects 1..N, 0 background, negative no data.
         calib: the rig's calibration (the rectified left view's rays and focal length).
-        config: see :class:`MeasureConfig` (``surface``, ``faces``).
+        config: see :class:`MeasureConfig` (``surface``, ``faces``, ``cylinders``).
         model: the depth model ``depth_mm`` came from, which places the points (:func:`points_from_depth`).
 
     Example:
@@ -466,8 +471,8 @@ def area_points(depth_mm: np.ndarray, labels: np.ndarray, calib: RigCalibration,
         return None
     P = calib.left.P_rect
     surface = object_surface(depth_mm, labels, (P[0, 0], P[1, 1]), config.surface)
-    if config.faces is not None:
-        surface = faces_surface(depth_mm, surface, labels, pixel_rays(calib, model), config.faces)
+    if config.faces is not None or config.cylinders is not None:
+        surface = faces_surface(depth_mm, surface, labels, pixel_rays(calib, model), config.faces, config.cylinders)
     return points_from_depth(surface, calib, model)
 
 

@@ -491,7 +491,8 @@ def test_the_main_jobs_box_takes_its_area_on_its_faces_planes():
     rig, calib, pose, maps, rectifier = _setup()
     matcher = Bundle.load(DEFAULT_BUNDLE).matcher
     rows = {}
-    for name, measure in (("quadric", MeasureConfig(faces=None)), ("faces", MeasureConfig())):
+    for name, measure in (("quadric", MeasureConfig(faces=None, cylinders=None)),
+                          ("faces", MeasureConfig(cylinders=None))):
         rows[name] = {r.kind: r.errors["traced"] for r in scene_object_errors(
             150, rig, calib, pose, rectifier, matcher, depth_models=("traced",), measure=measure)}
     assert rows["quadric"]["box"]["area"] < -0.06, rows
@@ -499,6 +500,28 @@ def test_the_main_jobs_box_takes_its_area_on_its_faces_planes():
     for kind in ("sphere", "cylinder"):
         assert rows["faces"][kind] == rows["quadric"][kind]
     assert rows["faces"]["box"]["volume"] == rows["quadric"]["box"]["volume"]  # the area only
+
+
+def test_the_main_jobs_cylinder_takes_its_area_on_its_fitted_cylinder():
+    # Development seed 166's cylinder: on the quadric surface its area came out -10.2 % (the quadric rounds
+    # the edge where the cap meets the side, the rim's profile guesses the steep side). Fitted whole, a cap
+    # plane and a circle around its normal (recon.cylinders), it is within 1 % (+0.5 % with the test's
+    # calibration). The sphere and the box are not cylinders and keep theirs; volumes do not change.
+    from mirrorstereo.eval.objects import scene_object_errors
+    from mirrorstereo.recon import MeasureConfig
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+
+    rig, calib, pose, maps, rectifier = _setup()
+    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
+    rows = {}
+    for name, measure in (("faces", MeasureConfig(cylinders=None)), ("cylinders", MeasureConfig())):
+        rows[name] = {r.kind: r.errors["traced"] for r in scene_object_errors(
+            166, rig, calib, pose, rectifier, matcher, depth_models=("traced",), measure=measure)}
+    assert rows["faces"]["cylinder"]["area"] < -0.08, rows
+    assert abs(rows["cylinders"]["cylinder"]["area"]) <= 0.02, rows
+    for kind in ("sphere", "box"):
+        assert rows["cylinders"][kind] == rows["faces"][kind]
+    assert rows["cylinders"]["cylinder"]["volume"] == rows["faces"]["cylinder"]["volume"]  # the area only
 
 
 def _traced_arrays_replay_the_checks_areas(folder, rows):

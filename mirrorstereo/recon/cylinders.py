@@ -2,9 +2,9 @@
 
 The local quadric of :func:`~mirrorstereo.recon.surface.object_surface` rounds the edge where a cylinder's
 cap meets its side, and its rim profile guesses the side's steep strip beside the outline from a few noisy
-pixels: a cylinder's area came out within 5 % for 71-81 of 100 cylinders per seed set. With its true depth
-on the same labels the quadric gives 83 of 100 on seeds 100-199, and no surface at all 99 of 100: the
-surface itself, not the labels, is what the cylinders lacked.
+pixels: a cylinder's area came out within 5 % for 71-81 of 100 cylinders per seed set. With the true depth
+on the same labels (saved arrays of seeds 200-299) the quadric gives 84 of 100, and no surface at all 99:
+the surface itself, not the labels, is what the cylinders lacked.
 
 So a cylinder is fitted whole. Its cap is the plane most of its measured points lie on (RANSAC, as a box's
 face in :mod:`~mirrorstereo.recon.faces`), holding at least ``cap_share`` of them; the axis is the cap's
@@ -17,18 +17,26 @@ half-space), holes included; a pixel whose ray misses it keeps the surface it ha
 its cap (the side alone, axis across the view) keeps the quadric: a circle's arc alone fixed the axis badly
 in the experiments below.
 
-Where the cylinder's depth comes from: the matcher's depth on the steep side scatters by several mm along
-the line of sight, which moves the points across the circle by a fraction of that; the fitted radius comes
-out about 1-2 mm short of the one fitted to the true depth (saved arrays of seeds 100-199 and 200-299: the
-remaining misses are mostly that).
+What is left: fitted to the matcher's depth, the cap's normal comes out 1-2 degrees off the one fitted to
+the true depth and the radius 1-2 mm short (saved arrays of 200-299 and 400-499, stable over RANSAC's seeds):
+the estimated depth is tilted across the cap by a millimetre or two, and a side seen at 70-80 degrees counts
+many times its footprint, so a degree there is several per cent of area (seed 471's cylinder -25 %).
 
-Main job (saved arrays of ``objects-check --arrays DIR``, ``eval.objects.replay_areas``), cylinders within
-5 % quadric -> this fit: seeds 100-199 78 -> 89 of 100, 200-299 81 -> 90, 300-399 71 -> 86, 500-599 71 ->
-79; with the true depth on the same labels 83 -> 98 (100-199). Spheres and boxes unchanged. The settings
-were chosen on 100-199 and 200-299 (cap share 0.05 / 0.1 / 0.2 alike; without the plane test 13 boxes the
-faces did not take were fitted as cylinders, 11 better and 2 worse; refitting the axis jointly with the
-circle: 200-299 86 -> 91, 100-199 91 -> 90, 300-399 88 -> 86, not used; the radius from the cap's outline
-instead of the side: 89 -> 82).
+Main job (``mirrorstereo objects-check --seeds S --depth-model traced --bundle mirrorstereo/models/default``),
+cylinders whose area lies within 5 % of the truth, before -> with this fit: seeds 0-9 10 -> 9 of 10, 100-199
+79 -> 93 of 100, 200-299 81 -> 89, 300-399 71 -> 90, 400-499 80 -> 89, 500-599 72 -> 88, 600-699 79 -> 89
+of 99, 700-799 76 -> 92, 800-899 72 -> 91, 900-999 77 -> 91; fresh 1400-1499, measured once: 88 (all
+objects 269 of 300). Spheres unchanged, boxes within two either way, volumes, distances and labels unchanged.
+The settings were chosen on saved arrays (``--arrays DIR``, ``eval.objects.replay_areas``) of 100-199 and
+400-499: a cap share of 0.05 / 0.1 / 0.2 alike; a plane ratio of 1.0-1.15 alike, 1.3 two cylinders fewer;
+without the plane test, boxes the faces did not take were fitted as cylinders too. Not used: refitting the
+axis jointly with the circle (saved 200-299: 86 -> 91, 100-199: 91 -> 90, 300-399: 88 -> 86), the circle
+from the cap's outline (the label's outline rays on the cap's plane; 89 -> 82, and 78 with the true depth),
+the cap's plane refitted on its points 2 or 4 px inside the outline (88 -> 86 / 85), the side fitted only on
+points 1.5-3.5 px inside it (200-299: 86 -> 82-84), a free axis from the points' normals refitted with the
+circle (the wall-mixed points beside the outline pull it off: on the true depth of 200-299 80 of 100, against
+96 with the cap's normal and a RANSAC circle), and a check that the cap's points fill a disc of the side's
+radius (no gain).
 
 Example:
     >>> import numpy as np
@@ -128,6 +136,18 @@ def _across(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return first, np.cross(axis, first)
 
 
+def _circle_residuals(circle: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N,) distance of points xy (N, 2) from the circle (centre x, centre y, radius), signed, mm."""
+    return np.hypot(xy[:, 0] - circle[0], xy[:, 1] - circle[1]) - circle[2]
+
+
+def _circle_jacobian(circle: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N, 3) derivatives of :func:`_circle_residuals` by the centre's x, y and the radius."""
+    offset = xy - circle[:2]
+    distance = np.maximum(np.hypot(offset[:, 0], offset[:, 1]), 1e-12)
+    return np.c_[-offset / distance[:, None], -np.ones(len(xy))]
+
+
 def object_cylinder(points_mm: np.ndarray, view: np.ndarray, config: CylinderConfig = CylinderConfig(),
                     rng: np.random.Generator | None = None) -> Cylinder | None:
     """The cylinder of one object's measured points, or None where they do not make one (see the module
@@ -165,8 +185,8 @@ def object_cylinder(points_mm: np.ndarray, view: np.ndarray, config: CylinderCon
         return None
     # the circle refitted on the points near it; soft-l1 lets the wall-mixed ones beside the outline count less
     start_centre, start_radius = circle_algebraic(across[near])
-    fit = least_squares(lambda p: np.linalg.norm(across[near] - p[:2], axis=1) - p[2],
-                        [*start_centre, start_radius], loss="soft_l1", f_scale=band, max_nfev=100)
+    fit = least_squares(_circle_residuals, [*start_centre, start_radius], _circle_jacobian, loss="soft_l1",
+                        f_scale=band, max_nfev=100, args=(across[near],))
     centre, radius = fit.x[:2], float(fit.x[2])
     if not config.min_radius_mm < radius < config.max_radius_mm:
         return None

@@ -12,8 +12,8 @@ on the inliers). Where at most ``max_planes`` planes hold ``share`` of its point
 depth, and they meet at ``min_angle_deg`` or more (a box's faces meet at 90 degrees; the planes that a
 cylinder's curved side breaks into meet at 20-50), the object is taken as a convex flat-faced one: along each
 pixel's ray the surface is entered where the ray meets the last of the object's planes, so each pixel of its
-label takes the largest of its rays' depths on the planes, holes included. Spheres and cylinders keep the
-quadric surface.
+label takes the largest of its rays' depths on the planes, holes included. Spheres keep the quadric surface;
+cylinders take theirs from :mod:`~mirrorstereo.recon.cylinders` (``faces_surface``'s ``cylinders``).
 
 Main job (``mirrorstereo objects-check --seeds S --depth-model traced --bundle mirrorstereo/models/default``),
 objects whose area lies within 5 % of the truth, quadric surface -> these faces: seeds 0-9 25 -> 27 of 30,
@@ -164,7 +164,7 @@ def faces_surface(depth_mm: np.ndarray, surface_mm: np.ndarray, labels: np.ndarr
 
     An object on at most two planes is tried as a cylinder first: a cylinder whose side shows as a narrow
     strip makes two planes at right angles too (seeds 100-199 and 400-499, saved arrays: cylinders 89 -> 91
-    and 89 -> 91 of 100 within 5 %, boxes 80 -> 79 and 72 -> 73; trying those with three planes too cost 5
+    and 89 -> 91 of 100 within 5 %, boxes 80 -> 79 and 72 -> 74; trying those with three planes too cost 5
     boxes on 100-199).
 
     Args:

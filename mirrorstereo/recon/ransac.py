@@ -90,8 +90,10 @@ def ransac_circle(xy: np.ndarray, half_width: float, hypotheses: int, rng: np.ra
     if len(radii) == 0:
         return None
     scored = xy[rng.choice(len(xy), min(len(xy), SCORED_POINTS), replace=False)]
-    distance = np.abs(np.linalg.norm(scored[:, None, :] - centres[None], axis=2) - radii[None])
-    best = int(np.argmax((distance < half_width).sum(axis=0)))
+    # within half_width of the circle: (r - w)^2 < d^2 < (r + w)^2, no square root over (scored, hypotheses)
+    squared = (scored[:, :1] - centres[:, 0]) ** 2 + (scored[:, 1:] - centres[:, 1]) ** 2
+    near = (squared > np.maximum(radii - half_width, 0.0) ** 2) & (squared < (radii + half_width) ** 2)
+    best = int(np.argmax(near.sum(axis=0)))
     centre, radius = centres[best], float(radii[best])
     for _ in range(REFITS):
         inliers = np.abs(np.linalg.norm(xy - centre, axis=1) - radius) < half_width

@@ -312,13 +312,13 @@ def _replayed_areas_are_the_checks(folder, rows):
     from mirrorstereo.recon import MeasureConfig, SurfaceConfig, object_surface
     from mirrorstereo.segment import WatershedConfig
 
-    assert [p.name for p in folder.iterdir()] == ["seed1.npz"]
+    assert [p.name for p in folder.iterdir()] == ["seed2.npz"]
     replayed = replay_areas(folder)
-    assert [(r.seed, r.kind) for r in replayed] == [(1, row["kind"]) for row in rows]
+    assert [(r.seed, r.kind) for r in replayed] == [(2, row["kind"]) for row in rows]
     assert [r.error for r in replayed] == pytest.approx([row["budget"]["measured"]["area"] for row in rows], abs=1e-9)
-    # another surface (no flat-faced objects taken on their planes): the secant off changes every area; the
-    # measured points themselves, as with no surface
-    quadric = MeasureConfig(faces=None)
+    # another surface (no flat-faced objects taken on their planes, no cylinders fitted): the secant off changes
+    # every area; the measured points themselves, as with no surface
+    quadric = MeasureConfig(faces=None, cylinders=None)
     flat = replay_areas(folder, functools.partial(object_surface, config=SurfaceConfig(secant_px=0)), quadric)
     assert all(abs(a.error - b.error) > 1e-4 for a, b in zip(flat, replay_areas(folder, measure=quadric)))
     raw = replay_areas(folder, lambda depth, labels, focal: depth, quadric)
@@ -332,19 +332,19 @@ def _replayed_areas_are_the_checks(folder, rows):
         replay_areas(folder, measure=MeasureConfig(max_slope_deg=70.0))
     with pytest.raises(InputError, match="no seed<N>.npz arrays"):
         replay_areas(folder / "none")
-    saved = dict(np.load(folder / "seed1.npz"))
-    np.savez(folder / "seed2.npz", **{k: v for k, v in saved.items() if not k.startswith("segmented_")})
+    saved = dict(np.load(folder / "seed2.npz"))
+    np.savez(folder / "seed3.npz", **{k: v for k, v in saved.items() if not k.startswith("segmented_")})
     assert len(replay_areas(folder)) == 2 * len(replayed)  # arrays saved before the segmented disparity
-    with pytest.raises(InputError, match=r"seed2.npz: not saved by objects-check --arrays \(no segmented_dis"):
+    with pytest.raises(InputError, match=r"seed3.npz: not saved by objects-check --arrays \(no segmented_dis"):
         replay_areas(folder, segmentation=WatershedConfig())
-    np.savez(folder / "seed2.npz", labels=np.zeros((2, 2)))
-    with pytest.raises(InputError, match=r"seed2.npz: not saved by objects-check --arrays \(no object_depth_mm,"):
+    np.savez(folder / "seed3.npz", labels=np.zeros((2, 2)))
+    with pytest.raises(InputError, match=r"seed3.npz: not saved by objects-check --arrays \(no object_depth_mm,"):
         replay_areas(folder)
-    (folder / "seed2.npz").write_bytes(b"not an archive")
-    with pytest.raises(InputError, match="seed2.npz: not a readable .npz file"):
+    (folder / "seed3.npz").write_bytes(b"not an archive")
+    with pytest.raises(InputError, match="seed3.npz: not a readable .npz file"):
         replay_areas(folder)
-    (folder / "seed2.npz").write_bytes((folder / "seed1.npz").read_bytes()[:5000])  # cut short
-    with pytest.raises(InputError, match="seed2.npz: not a readable .npz file"):
+    (folder / "seed3.npz").write_bytes((folder / "seed2.npz").read_bytes()[:5000])  # cut short
+    with pytest.raises(InputError, match="seed3.npz: not a readable .npz file"):
         replay_areas(folder)
 
 
@@ -357,7 +357,7 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
     _, calib, pose, _, _ = calibrated_chain("default")  # the session's calibration, not a second one
     monkeypatch.setattr("mirrorstereo.calib.simulated.simulated_calibration",
                         lambda rig, **_: SimulatedCalibration(calib, pose, tmp_path / "unused.yaml"))
-    code, out, err = run(capsys, "objects-check", "--seeds", "1,1165", "--no-progress", "--json", tmp_path / "o.json",
+    code, out, err = run(capsys, "objects-check", "--seeds", "2,1165", "--no-progress", "--json", tmp_path / "o.json",
                          "--pictures", tmp_path / "pictures", "--arrays", tmp_path / "arrays")
     assert code == 0, err
     # seed 1165's objects do not fit the views: a warning, and the other seed still measured
@@ -380,7 +380,7 @@ def test_objects_check_prints_the_budget_and_writes_every_object(tmp_path, capsy
         assert abs(r["budget"]["all_true"]["area"]) < 0.02
         assert abs(r["budget"]["measured"]["distance"]) < 0.05
     # a picture for exactly the objects whose area or volume is more than 5 % off
-    off = {f"seed1-{r['kind']}.png" for r in rows
+    off = {f"seed2-{r['kind']}.png" for r in rows
            if max(abs(r["budget"]["measured"][q]) for q in ("area", "volume")) > 0.05}
     assert off and {p.name for p in (tmp_path / "pictures").iterdir()} == off
     picture = read_image(tmp_path / "pictures" / sorted(off)[0])

@@ -15,7 +15,12 @@ better than any plane (``plane_ratio``: a box's second face fits a wide circle t
 label then takes the depth at which its ray enters the solid (the infinite cylinder cut by the cap's
 half-space), holes included; a pixel whose ray misses it keeps the surface it had. An object seen without
 its cap (the side alone, axis across the view) keeps the quadric: a circle's arc alone fixed the axis badly
-in the experiments below.
+in the experiments below. Where the side gives no circle (a side seen by the left view only is all holes, and
+the faces would put it on the cap's plane: fresh seed 1486's cylinder -51 %), the circle is the cap's own
+outline, where its points' convex hull is round to within a band (``disc_band_factor``; saved arrays of
+0-699, objects within 5 %: +1 / 0 / +1 / 0 / 0 / +2 of 300 on 100-199 ... 600-699, boxes unchanged; seed
+1440's cylinder +26 -> +13 %; 1486's hull is 1.3 bands round, so it stays at -51 %: at 1.5 bands it comes
+to -3 %, but boxes' faces are taken too, four better and four worse).
 
 What is left: fitted to the matcher's depth, the cap's normal comes out 1-2 degrees off the one fitted to
 the true depth and the radius 1-2 mm short (saved arrays of 200-299 and 400-499, stable over RANSAC's seeds):
@@ -60,6 +65,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.spatial import ConvexHull, QhullError
 
 from mirrorstereo.check import check_shape
 from mirrorstereo.recon.ransac import circle_algebraic, ransac_circle, ransac_plane
@@ -82,6 +88,11 @@ class CylinderConfig:
         plane_ratio: the side's circle must hold more than this many times the points that the best plane
             through the side points holds (within the same band), >= 1.
         min_radius_mm, max_radius_mm: the circle's radius lies between these, mm.
+        disc_cap_share, disc_band_factor: where the side gives no cylinder (too few points off the cap, or
+            none that fit), one is made from the cap alone where its plane holds ``disc_cap_share`` of the
+            points and the outline of its points is a circle: 90 % of their convex hull's corners lie within
+            ``disc_band_factor`` bands of the circle fitted to them (a box's face misses it by a fifth of
+            its size at the corners). ``disc_band_factor`` 0: never.
         hypotheses: RANSAC's three-point samples per fit (planes and circles).
         seed: seeds the RANSAC samples.
     """
@@ -93,6 +104,8 @@ class CylinderConfig:
     plane_ratio: float = 1.1
     min_radius_mm: float = 5.0
     max_radius_mm: float = 200.0
+    disc_cap_share: float = 0.5
+    disc_band_factor: float = 1.0
     hypotheses: int = 400
     seed: int = 0
 
@@ -108,6 +121,9 @@ class CylinderConfig:
         if not 0 < self.min_radius_mm < self.max_radius_mm:
             raise ValueError(f"min_radius_mm, max_radius_mm: expected 0 < min < max, got {self.min_radius_mm}, "
                              f"{self.max_radius_mm}")
+        if not (0 < self.disc_cap_share <= 1 and self.disc_band_factor >= 0):
+            raise ValueError(f"disc_cap_share, disc_band_factor: expected a value in (0, 1] and >= 0, got "
+                             f"{self.disc_cap_share}, {self.disc_band_factor}")
         if self.hypotheses < 1:
             raise ValueError(f"hypotheses: expected at least 1, got {self.hypotheses}")
 
@@ -166,15 +182,29 @@ def object_cylinder(points_mm: np.ndarray, view: np.ndarray, config: CylinderCon
     rng = np.random.default_rng(config.seed) if rng is None else rng
     points = np.asarray(points_mm, np.float64)
     band = config.band * float(np.median(points[:, 2]))
-    side_band = config.side_band_factor * band
     found = ransac_plane(points, band, config.hypotheses, rng)
     if found is None or found[2].sum() < config.cap_share * len(points):
         return None
     cap_mm, axis, on_cap = found
-    side = points[~on_cap]
+    first, second = _across(axis)
+    circle = _side_circle(points[~on_cap], first, second, band, on_cap.sum(), len(points), config, rng)
+    if circle is None and config.disc_band_factor > 0 and on_cap.mean() >= config.disc_cap_share:
+        circle = _cap_circle(np.c_[points[on_cap] @ first, points[on_cap] @ second],
+                             config.disc_band_factor * band, config)
+    if circle is None:
+        return None
+    centre, radius = circle
+    inward = axis if float(np.asarray(view, np.float64) @ axis) > 0 else -axis
+    return Cylinder(centre[0] * first + centre[1] * second, inward, radius, cap_mm)
+
+
+def _side_circle(side: np.ndarray, first: np.ndarray, second: np.ndarray, band: float, on_cap: int, total: int,
+                 config: CylinderConfig, rng: np.random.Generator) -> tuple[np.ndarray, float] | None:
+    """(centre (2,), radius) in the frame (first, second) across the axis of the circle the points off the
+    cap (M, 3) lie on, or None where they make none (see the module docstring)."""
     if len(side) < MIN_SIDE_POINTS:
         return None
-    first, second = _across(axis)
+    side_band = config.side_band_factor * band
     across = np.c_[side @ first, side @ second]  # the side points projected along the axis, mm
     circle = ransac_circle(across, band, config.hypotheses, rng, (config.min_radius_mm, config.max_radius_mm))
     if circle is None:
@@ -191,13 +221,29 @@ def object_cylinder(points_mm: np.ndarray, view: np.ndarray, config: CylinderCon
     if not config.min_radius_mm < radius < config.max_radius_mm:
         return None
     on_side = np.abs(np.linalg.norm(across - centre, axis=1) - radius) < side_band
-    if on_cap.sum() + on_side.sum() < config.share * len(points):
+    if on_cap + on_side.sum() < config.share * total:
         return None
     plane = ransac_plane(side, side_band, config.hypotheses, rng)  # a flat face fits a wide circle too
     if plane is not None and config.plane_ratio * plane[2].sum() >= on_side.sum():
         return None
-    inward = axis if float(np.asarray(view, np.float64) @ axis) > 0 else -axis
-    return Cylinder(centre[0] * first + centre[1] * second, inward, radius, cap_mm)
+    return centre, radius
+
+
+def _cap_circle(across: np.ndarray, tolerance_mm: float,
+                config: CylinderConfig) -> tuple[np.ndarray, float] | None:
+    """(centre (2,), radius) of the circle the outline of the cap's points (N, 2, in the plane) makes, or None
+    where 10 % of their convex hull's corners lie more than ``tolerance_mm`` off it."""
+    if len(across) < 3:
+        return None
+    try:
+        corners = across[ConvexHull(across).vertices]
+    except QhullError:  # all on one line
+        return None
+    centre, radius = circle_algebraic(corners)
+    off = np.abs(np.linalg.norm(corners - centre, axis=1) - radius)
+    if np.quantile(off, 0.9) > tolerance_mm or not config.min_radius_mm < radius < config.max_radius_mm:
+        return None
+    return centre, radius
 
 
 def cylinder_depth(cylinder: Cylinder, offset: np.ndarray, slope: np.ndarray) -> np.ndarray:

@@ -120,9 +120,35 @@ def test_a_box_a_ball_and_a_cylinder_without_its_cap_are_not_cylinders():
     assert object_cylinder(points, view) is None
 
 
+def test_a_cylinder_whose_side_is_all_holes_is_made_from_its_cap():
+    # the side seen by the left view only: no depth there at all, so the faces take the cap as one plane and
+    # the side's pixels on it; the cap's outline is a circle, which gives the radius and the axis's place
+    cylinder = _tilted(30.0)
+    true, noisy, labels = _depth(cylinder, 0.3, 4)
+    points_all = true[..., None] * _rays()[1]
+    on_side = np.abs((points_all - cylinder.cap_mm) @ cylinder.axis) > 1e-6
+    holed = np.where(on_side & (labels == 1), np.nan, noisy)
+    points, view = _points(np.where(np.isfinite(holed), holed, 0.0), labels & np.isfinite(holed))
+    found = object_cylinder(points, view)
+    assert found is not None and abs(found.radius_mm - cylinder.radius_mm) < 1.0, found
+    side = on_side & (labels == 1)
+    done = faces_surface(holed, holed, labels, _rays(), FacesConfig(), CylinderConfig())
+    assert np.nanmedian(np.abs(done - true)[side]) < 1.0
+    flat = faces_surface(holed, holed, labels, _rays(), FacesConfig(), CylinderConfig(disc_band_factor=0.0))
+    assert np.nanmedian(np.abs(flat - true)[side]) > 5.0  # on the cap's plane, as a box's face would be
+    # a square face with the same holes beside it is no disc: left to the faces
+    _, slope = _rays()
+    square = np.zeros((SIZE, SIZE), np.int32)
+    square[40:100, 40:100] = 1
+    face = np.where(square == 1, 600.0 + np.random.default_rng(5).normal(0, 0.3, (SIZE, SIZE)), np.nan)
+    points, view = _points(np.nan_to_num(face), square)
+    assert object_cylinder(points, view) is None
+
+
 @pytest.mark.parametrize("field, value", [("band", 0.0), ("side_band_factor", 0.5), ("cap_share", 1.0),
                                           ("share", 0.0), ("plane_ratio", 0.9), ("min_radius_mm", 0.0),
-                                          ("max_radius_mm", 1.0), ("hypotheses", 0)])
+                                          ("max_radius_mm", 1.0), ("disc_cap_share", 0.0),
+                                          ("disc_band_factor", -1.0), ("hypotheses", 0)])
 def test_cylinder_config_refuses_bad_settings(field, value):
     with pytest.raises(ValueError, match=field):
         CylinderConfig(**{field: value})

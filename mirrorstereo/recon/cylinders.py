@@ -31,7 +31,8 @@ Main job (``mirrorstereo objects-check --seeds S --depth-model traced --bundle m
 cylinders whose area lies within 5 % of the truth, before -> with this fit: seeds 0-9 10 -> 9 of 10, 100-199
 79 -> 94 of 100, 200-299 81 -> 89, 300-399 71 -> 91, 400-499 80 -> 89, 500-599 72 -> 88, 600-699 79 -> 91
 of 99, 700-799 76 -> 93, 800-899 72 -> 92, 900-999 77 -> 91; fresh 1400-1499, measured once before the cap's
-outline was used: 88 (all objects 269 of 300; 89 and 270 now). Spheres unchanged, boxes within two either way, volumes, distances and labels unchanged.
+outline was used: 88 (all objects 269 of 300; 89 and 270 now). Spheres unchanged, boxes within two either
+way, volumes, distances and labels unchanged.
 The settings were chosen on saved arrays (``--arrays DIR``, ``eval.objects.replay_areas``) of 100-199 and
 400-499: a cap share of 0.05 / 0.1 / 0.2 alike; a plane ratio of 1.0-1.15 alike, 1.3 two cylinders fewer;
 without the plane test, boxes the faces did not take were fitted as cylinders too. Not used: refitting the

@@ -22,10 +22,12 @@ outline, where its points' convex hull is round to within a band (``disc_band_fa
 1440's cylinder +26 -> +13 %; 1486's hull is 1.3 bands round, so it stays at -51 %: at 1.5 bands it comes
 to -3 %, but boxes' faces are taken too, four better and four worse).
 
-What is left: fitted to the matcher's depth, the cap's normal comes out 1-2 degrees off the one fitted to
-the true depth and the radius 1-2 mm short (saved arrays of 200-299 and 400-499, stable over RANSAC's seeds):
-the estimated depth is tilted across the cap by a millimetre or two, and a side seen at 70-80 degrees counts
-many times its footprint, so a degree there is several per cent of area (seed 471's cylinder -25 %).
+What is left: in the misses, the cap's normal fitted to the matcher's depth comes out 1-2 degrees off the
+one fitted to the true depth and the radius 1-2 mm short (saved arrays of 200-299 and 400-499, stable over
+RANSAC's seeds), and a side seen at 70-80 degrees counts many times its footprint, so a degree there is
+several per cent of area (seed 471's cylinder -25 %). Over all 200 cylinders of 100-199 and 400-499 the
+cap's normal is 0.78 degrees off (median; a box's largest face 0.41), with no pattern by position in the view
+or depth: the noise of a small plane, not a calibration tilt.
 
 Main job (``mirrorstereo objects-check --seeds S --depth-model traced --bundle mirrorstereo/models/default``),
 cylinders whose area lies within 5 % of the truth, before -> with this fit: seeds 0-9 10 -> 9 of 10, 100-199

@@ -479,22 +479,28 @@ def test_the_main_jobs_volumes_close_against_the_wall_as_a_plane():
         MeasureConfig(wall_plane_band=0.0)
 
 
+def _main_job_errors(seed, measures):
+    """{name: {kind: traced errors}} of scene ``seed`` through the main job's matcher (the shipped bundle's),
+    measured with each of ``measures`` ({name: MeasureConfig})."""
+    from mirrorstereo.eval.objects import scene_object_errors
+    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
+
+    rig, calib, pose, maps, rectifier = _setup()
+    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
+    return {name: {r.kind: r.errors["traced"] for r in scene_object_errors(
+        seed, rig, calib, pose, rectifier, matcher, depth_models=("traced",), measure=measure)}
+        for name, measure in measures.items()}
+
+
 def test_the_main_jobs_box_takes_its_area_on_its_faces_planes():
     # Development seed 150's box: on the quadric surface its area came out -9.4 % (the quadric rounds the
     # edges where its faces meet, the rim's profile continues the front face over a narrow side face). Its
     # measured points lie on planes at right angles (recon.faces), and on those it is within 1 % (-9.4 and
     # -0.5 % with the test's calibration). The sphere and the cylinder hold no such planes and keep theirs.
-    from mirrorstereo.eval.objects import scene_object_errors
     from mirrorstereo.recon import MeasureConfig
-    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
 
-    rig, calib, pose, maps, rectifier = _setup()
-    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
-    rows = {}
-    for name, measure in (("quadric", MeasureConfig(faces=None, cylinders=None)),
-                          ("faces", MeasureConfig(cylinders=None))):
-        rows[name] = {r.kind: r.errors["traced"] for r in scene_object_errors(
-            150, rig, calib, pose, rectifier, matcher, depth_models=("traced",), measure=measure)}
+    rows = _main_job_errors(150, {"quadric": MeasureConfig(faces=None, cylinders=None),
+                                  "faces": MeasureConfig(cylinders=None)})
     assert rows["quadric"]["box"]["area"] < -0.06, rows
     assert abs(rows["faces"]["box"]["area"]) <= 0.02, rows
     for kind in ("sphere", "cylinder"):
@@ -507,16 +513,9 @@ def test_the_main_jobs_cylinder_takes_its_area_on_its_fitted_cylinder():
     # the edge where the cap meets the side, the rim's profile guesses the steep side). Fitted whole, a cap
     # plane and a circle around its normal (recon.cylinders), it is within 1 % (+0.5 % with the test's
     # calibration). The sphere and the box are not cylinders and keep theirs; volumes do not change.
-    from mirrorstereo.eval.objects import scene_object_errors
     from mirrorstereo.recon import MeasureConfig
-    from mirrorstereo.runtime.bundle import DEFAULT_BUNDLE, Bundle
 
-    rig, calib, pose, maps, rectifier = _setup()
-    matcher = Bundle.load(DEFAULT_BUNDLE).matcher
-    rows = {}
-    for name, measure in (("faces", MeasureConfig(cylinders=None)), ("cylinders", MeasureConfig())):
-        rows[name] = {r.kind: r.errors["traced"] for r in scene_object_errors(
-            166, rig, calib, pose, rectifier, matcher, depth_models=("traced",), measure=measure)}
+    rows = _main_job_errors(166, {"faces": MeasureConfig(cylinders=None), "cylinders": MeasureConfig()})
     assert rows["faces"]["cylinder"]["area"] < -0.08, rows
     assert abs(rows["cylinders"]["cylinder"]["area"]) <= 0.02, rows
     for kind in ("sphere", "box"):

@@ -30,6 +30,19 @@ which 213 measured), which no plane finds and the adjacent face's plane covers, 
 the quadric's rim gave -18.5 %). A plane forced perpendicular to the ones found, fitted to the points left,
 did worse (100-199: 236-240 against 240), as did leaving such objects to the quadric (217).
 
+The planes are then taken as faces of a cuboid (``FacesConfig.cuboid``, :func:`cuboid_planes`; session 24):
+refitted with their normals at right angles, so that a steep face's slope comes from its neighbours' hundreds
+of points as well as its own few; the faces no plane was found on completed through the found faces' edge,
+at right angles to them (a steep face all holes, or a face past the cut seen as a strip of outline, took the
+found planes' continuation before: seed 802's -29.5 %); a plane that leaves points outside it dropped; each
+face counted only where it faces the ray. On saved arrays (``replay_areas``), boxes within 5 % of 100:
+100-199 79 -> 87, 200-299 90 -> 95, 300-399 72 -> 83, 400-499 73 -> 85, 500-599 79 -> 87, 600-699 74 -> 88
+(of which the right angles alone: 82, 91, 76, 75, 78, 80); spheres and cylinders unchanged. With
+``objects-check``: 100-199 areas 261 -> 269 of 300 (boxes 79 -> 87), 200-299 272 -> 278 (88 -> 94). What
+the boxes still miss is mostly a face seen at 79-83 degrees whose blocks the truth cuts in part and the
+estimate, a degree steeper or shallower, all or none of (45 of the 74 boxes still missed on those saved
+sets).
+
 Example:
     >>> import numpy as np
     >>> v, u = np.mgrid[0:80, 0:80].astype(np.float64)
@@ -55,7 +68,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
+from scipy.optimize import minimize
 
 from mirrorstereo.check import check_shape
 from mirrorstereo.recon.cylinders import CylinderConfig, cylinder_depth, object_cylinder
@@ -85,6 +100,16 @@ class FacesConfig:
             or 2 % 244). ``steep_band_factor`` 0: no such search.
         hypotheses: RANSAC's three-point planes per search, scored all at once.
         seed: seeds the RANSAC samples.
+        cuboid: the planes are taken as faces of a cuboid (:func:`cuboid_planes`): refitted with their
+            normals at right angles, the faces no plane was found on completed along the found ones' edges,
+            and each counted only where it faces the ray. False: the planes as found, each pixel on the
+            farthest of them.
+        edge_quantile: a completed face lies at this quantile of the found faces' points along its normal
+            (their edge; 0.999: a stray point or two does not move it; 0.995 gave 6 boxes fewer within 5 %
+            on saved arrays of 100-199, 300-399, 400-499, 600-699).
+        max_outside, outside_band_factor: a plane other than the largest that leaves more than
+            ``max_outside`` of the object's points more than ``outside_band_factor`` bands outside it is
+            no face of a convex object and is dropped (``max_outside`` 1: none dropped).
     """
 
     band: float = 0.003
@@ -96,6 +121,10 @@ class FacesConfig:
     steep_min_share: float = 0.01
     hypotheses: int = 200
     seed: int = 0
+    cuboid: bool = True
+    edge_quantile: float = 0.999
+    max_outside: float = 0.05
+    outside_band_factor: float = 2.0
 
     def __post_init__(self) -> None:
         if not self.band > 0:
@@ -112,6 +141,11 @@ class FacesConfig:
         if not (self.steep_band_factor >= 0 and 0 < self.steep_min_share <= 1):
             raise ValueError(f"steep_band_factor, steep_min_share: expected >= 0 and a value in (0, 1], got "
                              f"{self.steep_band_factor}, {self.steep_min_share}")
+        if not 0.5 < self.edge_quantile <= 1:
+            raise ValueError(f"edge_quantile: expected a value in (0.5, 1], got {self.edge_quantile}")
+        if not (0 <= self.max_outside <= 1 and self.outside_band_factor > 0):
+            raise ValueError(f"max_outside, outside_band_factor: expected a value in [0, 1] and > 0, got "
+                             f"{self.max_outside}, {self.outside_band_factor}")
 
 
 def object_planes(points_mm: np.ndarray, config: FacesConfig = FacesConfig(),
@@ -119,13 +153,19 @@ def object_planes(points_mm: np.ndarray, config: FacesConfig = FacesConfig(),
     """The planes (centre (3,), unit normal (3,)) mm of one object's measured points (N, 3) mm, or None
     where they do not make a flat-faced object (see the module docstring)."""
     check_shape(points_mm, ("N", 3), "points_mm")
+    found = _planes_and_inliers(points_mm, config, np.random.default_rng(config.seed) if rng is None else rng)
+    return None if found is None else found[0]
+
+
+def _planes_and_inliers(points_mm: np.ndarray, config: FacesConfig, rng: np.random.Generator
+                        ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]] | None:
+    """:func:`object_planes`'s planes and the indices into ``points_mm`` of each one's inliers."""
     if len(points_mm) < MIN_FACE_POINTS:
         return None
-    rng = np.random.default_rng(config.seed) if rng is None else rng
     points = np.asarray(points_mm, np.float64)
     half_width = config.band * float(np.median(points[:, 2]))
     left = np.ones(len(points), bool)
-    planes = []
+    planes, inliers = [], []
     least = config.min_plane_share * len(points)
     for _ in range(config.max_planes):
         if left.sum() < max(least, 3):
@@ -133,9 +173,10 @@ def object_planes(points_mm: np.ndarray, config: FacesConfig = FacesConfig(),
         found = ransac_plane(points[left], half_width, config.hypotheses, rng)
         if found is None or found[2].sum() < least:
             break
-        centre, normal, inliers = found
+        centre, normal, on = found
         planes.append((centre, normal))
-        left[np.flatnonzero(left)[inliers]] = False
+        inliers.append(np.flatnonzero(left)[on])
+        left[inliers[-1]] = False
     if not planes:
         return None
     steep = config.steep_min_share * len(points)
@@ -144,10 +185,131 @@ def object_planes(points_mm: np.ndarray, config: FacesConfig = FacesConfig(),
         if found is not None and found[2].sum() >= steep and _least_angle_deg([*planes, found[:2]]) >= \
                 config.min_angle_deg:
             planes.append(found[:2])
-            left[np.flatnonzero(left)[found[2]]] = False
+            inliers.append(np.flatnonzero(left)[found[2]])
+            left[inliers[-1]] = False
     if 1 - left.mean() < config.share or _least_angle_deg(planes) < config.min_angle_deg:
         return None
-    return planes
+    return planes, inliers
+
+
+def cuboid_planes(points_mm: np.ndarray, planes: list[tuple[np.ndarray, np.ndarray]], inliers: list[np.ndarray],
+                  view: np.ndarray, config: FacesConfig = FacesConfig()) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The faces (point (3,), outward unit normal (3,)) mm of the cuboid that an object's planes bound.
+
+    * Each plane's normal is turned to face the camera (against ``view``). A plane other than the first that
+      leaves more than ``max_outside`` of the points more than ``outside_band_factor`` bands outside it is
+      dropped: a convex object's points all lie behind its faces, and the steep search sometimes takes the
+      strays of the outline for a face.
+    * Two or three planes are refitted together with their normals at right angles, the rotation that
+      least-squares their inliers' distances (:func:`_orthogonal_normals`): a steep face's few pixels give
+      it a noisy normal of its own, its neighbours' hundreds a good one (its slope decides its area).
+    * The cuboid's faces that no plane was found on (a steep face mostly holes, or one at 85 degrees seen as
+      a strip of outline) are completed: along each axis the found faces do not hold (with two, the one at
+      right angles to both; with one, the sides of the least-area rectangle that holds its points in its
+      plane), a face on each side through the found faces' points' ``edge_quantile`` along it. Without
+      them the strip beyond the found faces' edges took their continuation, a slope the face does not have.
+
+    Args:
+        points_mm: (N, 3) the object's measured points, mm.
+        planes: from :func:`object_planes` (centre (3,), unit normal (3,)), the largest first.
+        inliers: for each plane the indices into ``points_mm`` of its points.
+        view: (3,) direction the camera sees the object along (the mean of its rays' slopes).
+        config: the band, ``max_outside``, ``outside_band_factor`` and ``edge_quantile``.
+
+    Example:
+        >>> rng = np.random.default_rng(0)
+        >>> face = np.c_[rng.uniform(-30, 30, (400, 2)), np.full(400, 600.0)]   # a square face-on at 600 mm
+        >>> faces = cuboid_planes(face, [(np.array([0, 0, 600.0]), np.array([0, 0, 1.0]))], [np.arange(400)],
+        ...                       np.array([0, 0, 1.0]))
+        >>> len(faces), faces[0][1].tolist()      # the face turned to the camera, and its four sides
+        (5, [-0.0, -0.0, -1.0])
+        >>> sorted(round(float(abs(p @ n))) for p, n in faces[1:])   # the sides at the points' edges
+        [30, 30, 30, 30]
+    """
+    check_shape(points_mm, ("N", 3), "points_mm")
+    points = np.asarray(points_mm, np.float64)
+    view = np.asarray(view, np.float64)
+    half_width = config.band * float(np.median(points[:, 2]))
+    faces, kept = [], []
+    for k, (centre, normal) in enumerate(planes):
+        normal = -normal if normal @ view > 0 else normal
+        outside = np.mean((points - centre) @ normal > config.outside_band_factor * half_width)
+        if k == 0 or outside <= config.max_outside:
+            faces.append((centre, normal))
+            kept.append(inliers[k])
+    if len(faces) >= 2:
+        scatters = [np.cov(points[on].T, bias=True) * len(on) for on in kept]
+        normals = _orthogonal_normals([n for _, n in faces], scatters)
+        faces = [(points[on].mean(axis=0), n) for on, n in zip(kept, normals)]
+    found = points[np.concatenate(kept)]
+    if len(faces) == 2:
+        axis = np.cross(faces[0][1], faces[1][1])
+        axes = [axis / np.linalg.norm(axis)]
+    elif len(faces) == 1:
+        axes = _rectangle_axes(found, *faces[0])
+    else:
+        axes = []
+    for axis in axes:
+        along = found @ axis
+        high, low = np.quantile(along, config.edge_quantile), np.quantile(along, 1 - config.edge_quantile)
+        faces += [(high * axis, axis), (low * axis, -axis)]
+    return faces
+
+
+def convex_depth(faces: list[tuple[np.ndarray, np.ndarray]], offset: np.ndarray, slope: np.ndarray) -> np.ndarray:
+    """(N,) float64 depth, mm, at which each ray X = offset + Z slope enters the convex object the faces
+    (point (3,), outward unit normal (3,)) bound: the largest of its depths on the faces it meets from outside
+    (those facing it, slope . normal < 0); -inf where it faces none.
+
+    Args:
+        faces: e.g. from :func:`cuboid_planes`, mm.
+        offset, slope: (N, 3) the rays, mm and mm per mm of depth.
+
+    Example:
+        >>> rays = (np.zeros((2, 3)), np.array([[0.0, 0.0, 1.0], [0.5, 0.0, 1.0]]))
+        >>> edge = np.array([0.0, 0.0, 600.0])           # a wedge, its edge on the axis
+        >>> wedge = [(edge, np.array([0.6, 0.0, -0.8])), (edge, np.array([-0.6, 0.0, -0.8]))]
+        >>> convex_depth(wedge, *rays).round(1).tolist()
+        [600.0, 960.0]
+        >>> back = (np.array([0.0, 0.0, 700.0]), np.array([0.0, 0.0, 1.0]))   # faces away: not an entry
+        >>> convex_depth(wedge + [back], *rays).round(1).tolist()
+        [600.0, 960.0]
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depths = [np.where(slope @ normal < 0, ((point - offset) @ normal) / (slope @ normal), -np.inf)
+                  for point, normal in faces]
+    return np.max(depths, axis=0)
+
+
+def _orthogonal_normals(normals: list[np.ndarray], scatters: list[np.ndarray]) -> list[np.ndarray]:
+    """Two or three mutually orthogonal unit normals near ``normals``, the columns of the rotation that
+    minimises sum_k n_k^T S_k n_k (S_k (3, 3): the scatter of face k's inliers about their mean, mm^2), each
+    with the sign of the normal it replaces. (OpenCV's Rodrigues, not scipy's Rotation: that one looks for
+    torch, which the edge runtime must not import.)"""
+    first = normals[0] / np.linalg.norm(normals[0])
+    second = normals[1] - (normals[1] @ first) * first
+    second /= np.linalg.norm(second)
+    start = np.stack([first, second, np.cross(first, second)], axis=1)
+
+    def cost(rotvec: np.ndarray) -> float:
+        basis = cv2.Rodrigues(rotvec)[0] @ start
+        return float(sum(basis[:, k] @ scatter @ basis[:, k] for k, scatter in enumerate(scatters)))
+
+    basis = cv2.Rodrigues(minimize(cost, np.zeros(3), method="BFGS").x)[0] @ start
+    return [basis[:, k] * np.sign(basis[:, k] @ normal) for k, normal in enumerate(normals)]
+
+
+def _rectangle_axes(points: np.ndarray, centre: np.ndarray, normal: np.ndarray) -> list[np.ndarray]:
+    """The two in-plane directions (3,) of the sides of the least-area rectangle that holds the points
+    (N, 3) projected into the plane (centre, unit normal)."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    across = np.cross(normal, helper)
+    across /= np.linalg.norm(across)
+    down = np.cross(normal, across)
+    flat = (points - centre) @ np.stack([across, down], axis=1)
+    angle = math.radians(cv2.minAreaRect(flat.astype(np.float32))[2])
+    side = math.cos(angle) * across + math.sin(angle) * down
+    return [side, np.cross(normal, side)]
 
 
 def _least_angle_deg(planes: list[tuple[np.ndarray, np.ndarray]]) -> float:
@@ -190,7 +352,8 @@ def faces_surface(depth_mm: np.ndarray, surface_mm: np.ndarray, labels: np.ndarr
         own = labels == label
         use = own & measured
         points = offset[use] + depth[use][:, None] * slope[use]
-        planes = None if config is None else object_planes(points, config, rng)
+        found = None if config is None else _planes_and_inliers(points, config, rng)
+        planes = None if found is None else found[0]
         o, s = offset[own].astype(np.float64), slope[own].astype(np.float64)
         cylinder = None
         if cylinders is not None and (planes is None or len(planes) <= CYLINDER_PLANES):
@@ -199,6 +362,8 @@ def faces_surface(depth_mm: np.ndarray, surface_mm: np.ndarray, labels: np.ndarr
                                        np.random.default_rng((cylinders.seed, int(label))))
         if cylinder is not None:
             entry = cylinder_depth(cylinder, o, s)
+        elif planes is not None and config.cuboid:
+            entry = convex_depth(cuboid_planes(points, *found, s.mean(axis=0), config), o, s)
         elif planes is not None:
             with np.errstate(divide="ignore", invalid="ignore"):
                 # where the ray meets each plane; behind the camera (the plane faces away) is negative

@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from scipy.spatial.transform import Rotation
+
 from mirrorstereo.recon import FacesConfig, faces_surface
+from mirrorstereo.recon.faces import _planes_and_inliers, cuboid_planes
+from mirrorstereo.recon.measure import triangle_areas
 
 F_PX, SIZE = 400.0, 120
 
@@ -57,9 +61,102 @@ def test_a_cylinders_side_keeps_its_own_surface():
     assert not np.array_equal(faces_surface(noisy, noisy, labels, _rays(), loose), noisy.astype(np.float32))
 
 
+def _box(euler_deg, centre_mm=(0.0, 0.0, 620.0), size_mm=(80.0, 60.0, 50.0)):
+    """A cuboid's depth (H, W) mm (NaN where missed), the face each pixel sees (-1 none) and their outward
+    normals {face: (3,)}: each ray's entry into the slabs."""
+    _, slope = _rays()
+    axes = Rotation.from_euler("xyz", euler_deg, degrees=True).as_matrix()
+    enter, leave = np.full((SIZE, SIZE), -np.inf), np.full((SIZE, SIZE), np.inf)
+    face, normals = np.full((SIZE, SIZE), -1), {}
+    for k in range(6):
+        normal = (1 - 2 * (k % 2)) * axes[:, k // 2]
+        normals[k] = normal
+        facing = slope @ normal
+        depth = ((np.asarray(centre_mm) + normal * size_mm[k // 2] / 2) @ normal) / facing
+        later = (facing < 0) & (depth > enter)
+        face[later], enter[later] = k, depth[later]
+        leave = np.where(facing > 0, np.minimum(leave, depth), leave)
+    hit = enter < leave
+    return np.where(hit, enter, np.nan), np.where(hit, face, -1), normals
+
+
+def _steepest(face, normals):
+    """The face seen most obliquely (its normal's angle to its mean ray), and that angle in degrees."""
+    _, slope = _rays()
+    angle = {k: np.degrees(np.arccos(-normals[k] @ slope[face == k].mean(0) / np.linalg.norm(slope[face == k].mean(0))))
+             for k in np.unique(face[face >= 0])}
+    steep = max(angle, key=angle.get)
+    return steep, angle[steep]
+
+
+def _area_mm2(depth, labels):
+    offset, slope = _rays()
+    inside = labels == 1
+    blocks = inside[:-1, :-1] & inside[1:, :-1] & inside[:-1, 1:] & inside[1:, 1:]
+    return float(np.nansum(triangle_areas(offset + depth[..., None] * slope, (F_PX, F_PX))[blocks]))
+
+
+@pytest.mark.parametrize("euler_deg", [(30, 40, 10), (35, -50, 20)])
+def test_a_steep_faces_normal_comes_from_its_neighbours(euler_deg):
+    # the steep face's (70-71 degrees) depth scatters 4 mm, the others' 0.5 mm: fitted alone its normal is off
+    # by up to 1.3 degrees; at right angles to its neighbours by under 0.4
+    true, face, normals = _box(euler_deg)
+    steep, _ = _steepest(face, normals)
+    offset, slope = _rays()
+    inside = np.isfinite(true)
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        noisy = true + rng.normal(0, 0.5, true.shape) + np.where(face == steep, rng.normal(0, 4.0, true.shape), 0)
+        points = offset[inside] + noisy[inside][:, None] * slope[inside]
+        planes, inliers = _planes_and_inliers(points, FacesConfig(), np.random.default_rng(0))
+        assert len(planes) == 3
+        faces = cuboid_planes(points, planes, inliers, slope[inside].mean(axis=0))
+        assert len(faces) == 3  # all three seen: nothing to complete
+        alone, joint = (min(np.degrees(np.arccos(min(1.0, abs(n @ normals[steep])))) for _, n in found)
+                        for found in (planes, faces))
+        assert joint < min(alone, 0.4), (seed, alone, joint)
+        assert all(n @ slope[inside].mean(axis=0) < 0 for _, n in faces)  # turned to the camera
+
+
+@pytest.mark.parametrize("euler_deg", [(30, 40, 10), (20, 45, 5), (5, 75, 0)])
+def test_a_steep_face_without_depth_is_completed_along_its_neighbours_edge(euler_deg):
+    # the steepest face (70-79 degrees) all holes, as the matcher leaves a face seen only by the left view:
+    # the found faces' planes continued over it lose 17-48 % of the area; the cuboid's completed face, at right
+    # angles to them through their points' edge, none
+    true, face, normals = _box(euler_deg)
+    steep, angle = _steepest(face, normals)
+    assert 70 < angle < 80
+    labels = np.isfinite(true).astype(np.int32)
+    measured = np.where(labels == 1, true + np.random.default_rng(0).normal(0, 0.7, true.shape), 800.0)
+    measured[face == steep] = np.nan
+    surface = np.where(np.isnan(measured), 800.0, measured)
+    truth = _area_mm2(np.where(labels == 1, true, 800.0), labels)
+    cuboid = _area_mm2(faces_surface(measured, surface, labels, _rays()), labels)
+    continued = _area_mm2(faces_surface(measured, surface, labels, _rays(), FacesConfig(cuboid=False)), labels)
+    assert abs(cuboid / truth - 1) < 0.005, cuboid / truth - 1
+    assert continued / truth - 1 < -0.1, continued / truth - 1
+
+
+def test_a_plane_that_leaves_the_objects_points_outside_is_no_face():
+    # a face-on square and, from the steep search, a "face" at right angles through its middle: half the
+    # square's points lie outside it, so it is dropped and the square's four sides are completed instead
+    rng = np.random.default_rng(0)
+    square = np.c_[rng.uniform(-30, 30, (400, 2)), np.full(400, 600.0)]
+    planes = [(np.array([0.0, 0.0, 600.0]), np.array([0.0, 0.0, 1.0])),
+              (np.array([0.0, 0.0, 600.0]), np.array([1.0, 0.0, 0.0]))]
+    faces = cuboid_planes(square, planes, [np.arange(400), np.flatnonzero(np.abs(square[:, 0]) < 1)],
+                          np.array([0.0, 0.0, 1.0]))
+    assert len(faces) == 5
+    assert sorted(round(float(abs(p @ n))) for p, n in faces[1:]) == [30, 30, 30, 30]
+    kept = cuboid_planes(square, planes, [np.arange(400), np.flatnonzero(np.abs(square[:, 0]) < 1)],
+                         np.array([0.0, 0.0, 1.0]), FacesConfig(max_outside=1.0))
+    assert len(kept) == 4  # kept, the two planes' common axis completed
+
+
 @pytest.mark.parametrize("field, value", [("band", 0.0), ("share", 1.5), ("min_angle_deg", 95.0),
                                           ("max_planes", 0), ("min_plane_share", 0.0),
-                                          ("steep_min_share", 0.0)])
+                                          ("steep_min_share", 0.0), ("edge_quantile", 0.4),
+                                          ("max_outside", 1.5), ("outside_band_factor", 0.0)])
 def test_faces_config_refuses_bad_settings(field, value):
     with pytest.raises(ValueError, match=field):
         FacesConfig(**{field: value})

@@ -35,13 +35,20 @@ refitted with their normals at right angles, so that a steep face's slope comes 
 of points as well as its own few; the faces no plane was found on completed through the found faces' edge,
 at right angles to them (a steep face all holes, or a face past the cut seen as a strip of outline, took the
 found planes' continuation before: seed 802's -29.5 %); a plane that leaves points outside it dropped; each
-face counted only where it faces the ray. On saved arrays (``replay_areas``), boxes within 5 % of 100:
-100-199 79 -> 87, 200-299 90 -> 95, 300-399 72 -> 83, 400-499 73 -> 85, 500-599 79 -> 87, 600-699 74 -> 88
-(of which the right angles alone: 82, 91, 76, 75, 78, 80); spheres and cylinders unchanged. With
-``objects-check``: 100-199 areas 261 -> 269 of 300 (boxes 79 -> 87), 200-299 272 -> 278 (88 -> 94). What
-the boxes still miss is mostly a face seen at 79-83 degrees whose blocks the truth cuts in part and the
-estimate, a degree steeper or shallower, all or none of (45 of the 74 boxes still missed on those saved
-sets).
+face counted only where it faces the ray. And an object whose points the planes do not hold within the band
+is searched again within 1.5 bands (``wide_band_factor``: a face-on box whose depth scatters more fell to the
+quadric). On saved arrays (``replay_areas``), boxes within 5 % of 100: 100-199 79 -> 87 -> 92 (cuboid, then
+the wider band), 200-299 90 -> 95 -> 97, 300-399 72 -> 83 -> 86, 400-499 73 -> 85 -> 87, 500-599 79 -> 87 ->
+91, 600-699 74 -> 88 -> 91 (the right angles alone: 82, 91, 76, 75, 78, 80); spheres and cylinders unchanged.
+Main job (``objects-check``), areas within 5 %: 0-9 26 -> 27 of 30, 100-199 261 -> 274, 200-299 272 -> 280,
+300-399 260 -> 275, 400-499 261 -> 274, 500-599 259 -> 271, 600-699 255 -> 272 of 297, 700-799 265 -> 272,
+800-899 264 -> 277, 900-999 272 -> 278 (all of 0-999: 2395 -> 2500 of 2727, boxes 717 -> 823 of 909, cylinders
+827 -> 826, spheres 851 as they were); fresh 1500-1599, measured once: 273 of 300 (boxes 89). Volumes,
+distances and labels do not change. What the boxes still miss is mostly a face seen at 79-83 degrees whose
+blocks the truth cuts in part and the estimate, a degree steeper or shallower, all or none of (24 of the 52
+boxes still missed on the saved arrays of 100-199, 300-399, 400-499, 500-599, 600-699). Not used: leaving a ray
+that misses the cuboid (entry after exit) to the quadric, where a completed side facing it only at a grazing
+angle puts it 100 mm deep (boxes 4 fewer over those sets: the grazing pixels' blocks are cut either way).
 
 Example:
     >>> import numpy as np
@@ -98,6 +105,11 @@ class FacesConfig:
             100-199 / 300-399 / 500-599, objects within 5 %: 240 / 234 / 241 -> 244 / 238 / 242, boxes
             75 / 66 / 79 -> 79 / 70 / 80; a factor of 2 or 6 gave 244 and 242 on 100-199, a share of 0.5 %
             or 2 % 244). ``steep_band_factor`` 0: no such search.
+        wide_band_factor: where the planes do not hold the points within the band, they are searched again
+            within this many times it (its steep search too): the matcher's depth on some faces scatters more,
+            and a face-on box then fell to the quadric, which rounds its edges (seed 660's box +14 %; on saved
+            arrays of 100-199 / 300-399 / 600-699 boxes 87 / 83 / 88 -> 92 / 86 / 91 of 100, cylinders and
+            spheres unchanged; a factor of 2 gave 93 / 86 / 93 but cost cylinders 2 / 0 / 1). 0: no second search.
         hypotheses: RANSAC's three-point planes per search, scored all at once.
         seed: seeds the RANSAC samples.
         cuboid: the planes are taken as faces of a cuboid (:func:`cuboid_planes`): refitted with their
@@ -121,6 +133,7 @@ class FacesConfig:
     steep_min_share: float = 0.01
     hypotheses: int = 200
     seed: int = 0
+    wide_band_factor: float = 1.5
     cuboid: bool = True
     edge_quantile: float = 0.999
     max_outside: float = 0.05
@@ -141,6 +154,8 @@ class FacesConfig:
         if not (self.steep_band_factor >= 0 and 0 < self.steep_min_share <= 1):
             raise ValueError(f"steep_band_factor, steep_min_share: expected >= 0 and a value in (0, 1], got "
                              f"{self.steep_band_factor}, {self.steep_min_share}")
+        if not (self.wide_band_factor == 0 or self.wide_band_factor >= 1):
+            raise ValueError(f"wide_band_factor: expected 0 or a value >= 1, got {self.wide_band_factor}")
         if not 0.5 < self.edge_quantile <= 1:
             raise ValueError(f"edge_quantile: expected a value in (0.5, 1], got {self.edge_quantile}")
         if not (0 <= self.max_outside <= 1 and self.outside_band_factor > 0):
@@ -164,6 +179,15 @@ def _planes_and_inliers(points_mm: np.ndarray, config: FacesConfig, rng: np.rand
         return None
     points = np.asarray(points_mm, np.float64)
     half_width = config.band * float(np.median(points[:, 2]))
+    found = _plane_search(points, half_width, config, rng)
+    if found is None and config.wide_band_factor > 0:
+        found = _plane_search(points, config.wide_band_factor * half_width, config, rng)
+    return found
+
+
+def _plane_search(points: np.ndarray, half_width: float, config: FacesConfig, rng: np.random.Generator
+                  ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]] | None:
+    """Sequential RANSAC planes within ``half_width`` mm (and the steep search), as :func:`object_planes`."""
     left = np.ones(len(points), bool)
     planes, inliers = [], []
     least = config.min_plane_share * len(points)

@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from mirrorstereo.recon import FacesConfig, faces_surface
-from mirrorstereo.recon.faces import _planes_and_inliers, cuboid_planes
+from mirrorstereo.recon.faces import _planes_and_inliers, cuboid_planes, object_planes
 from mirrorstereo.recon.measure import triangle_areas
 
 F_PX, SIZE = 400.0, 120
@@ -156,7 +156,25 @@ def test_a_plane_that_leaves_the_objects_points_outside_is_no_face():
 @pytest.mark.parametrize("field, value", [("band", 0.0), ("share", 1.5), ("min_angle_deg", 95.0),
                                           ("max_planes", 0), ("min_plane_share", 0.0),
                                           ("steep_min_share", 0.0), ("edge_quantile", 0.4),
-                                          ("max_outside", 1.5), ("outside_band_factor", 0.0)])
+                                          ("max_outside", 1.5), ("outside_band_factor", 0.0),
+                                          ("wide_band_factor", 0.5)])
 def test_faces_config_refuses_bad_settings(field, value):
     with pytest.raises(ValueError, match=field):
         FacesConfig(**{field: value})
+
+
+def test_a_box_with_a_noisier_depth_is_searched_again_within_a_wider_band():
+    # a box almost face-on (its front face 2099 px, two sides of about 150), its depth scattering 1.25 mm at
+    # 620 mm: too few of the front face's points lie within the band (0.3 %, 1.9 mm) for the share of 90 %;
+    # within 1.5 bands enough do
+    true, face, normals = _box((8, 10, 0))
+    offset, slope = _rays()
+    inside = np.isfinite(true)
+    front = np.bincount(face[inside]).argmax()
+    for seed in range(3):
+        noisy = true + np.random.default_rng(seed).normal(0, 1.25, true.shape)
+        points = offset[inside] + noisy[inside][:, None] * slope[inside]
+        assert object_planes(points, FacesConfig(wide_band_factor=0.0)) is None
+        planes = object_planes(points)
+        assert planes is not None and len(planes) == 3
+        assert np.degrees(np.arccos(min(1.0, abs(planes[0][1] @ normals[front])))) < 0.5

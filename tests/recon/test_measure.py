@@ -523,6 +523,35 @@ def test_the_main_jobs_cylinder_takes_its_area_on_its_fitted_cylinder():
     assert rows["cylinders"]["cylinder"]["volume"] == rows["faces"]["cylinder"]["volume"]  # the area only
 
 
+def test_the_main_jobs_box_completes_a_face_without_depth_as_a_cuboid():
+    # Development seed 118's box: its face at 78 degrees, seen by the left view only, is 82 % holes; the
+    # planes found on its other two faces, continued over it, made it -22.3 %. Taken as a cuboid (recon.faces
+    # cuboid_planes: the faces refitted at right angles, the missing one completed through their edge) -0.3 %.
+    from mirrorstereo.recon import FacesConfig, MeasureConfig
+
+    rows = _main_job_errors(118, {"planes": MeasureConfig(faces=FacesConfig(cuboid=False, wide_band_factor=0.0)),
+                                  "cuboid": MeasureConfig()})
+    assert rows["planes"]["box"]["area"] < -0.15, rows
+    assert abs(rows["cuboid"]["box"]["area"]) <= 0.02, rows
+    for kind in ("sphere", "cylinder"):
+        assert rows["cuboid"][kind] == rows["planes"][kind]
+    assert rows["cuboid"]["box"]["volume"] == rows["planes"]["box"]["volume"]  # the area only
+
+
+def test_the_main_jobs_box_with_a_noisier_face_is_found_in_a_wider_band():
+    # Development seed 126's box, almost face-on: too few of its points lie within the faces' band, so it fell
+    # to the quadric, which rounds its edges and grows its narrow sides: +34.5 %. Searched again within 1.5
+    # bands (FacesConfig.wide_band_factor) it is taken on its planes: -1.3 %.
+    from mirrorstereo.recon import FacesConfig, MeasureConfig
+
+    rows = _main_job_errors(126, {"one band": MeasureConfig(faces=FacesConfig(wide_band_factor=0.0)),
+                                  "wider": MeasureConfig()})
+    assert rows["one band"]["box"]["area"] > 0.2, rows
+    assert abs(rows["wider"]["box"]["area"]) <= 0.03, rows
+    for kind in ("sphere", "cylinder"):
+        assert rows["wider"][kind] == rows["one band"][kind]
+
+
 def _traced_arrays_replay_the_checks_areas(folder, rows):
     """The traced model's points lie on its rays, which the arrays' folder keeps once (left_rays.npz)."""
     from mirrorstereo.check import InputError

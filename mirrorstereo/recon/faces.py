@@ -37,13 +37,14 @@ at right angles to them (a steep face all holes, or a face past the cut seen as 
 found planes' continuation before: seed 802's -29.5 %); a plane that leaves points outside it dropped; each
 face counted only where it faces the ray. And an object whose points the planes do not hold within the band
 is searched again within 1.5 bands (``wide_band_factor``: a face-on box whose depth scatters more fell to the
-quadric). On saved arrays (``replay_areas``), boxes within 5 % of 100: 100-199 79 -> 87 -> 92 (cuboid, then
-the wider band), 200-299 90 -> 95 -> 97, 300-399 72 -> 83 -> 86, 400-499 73 -> 85 -> 87, 500-599 79 -> 87 ->
-91, 600-699 74 -> 88 -> 91 (the right angles alone: 82, 91, 76, 75, 78, 80); spheres and cylinders unchanged.
-Main job (``objects-check``), areas within 5 %: 0-9 26 -> 27 of 30, 100-199 261 -> 274, 200-299 272 -> 280,
-300-399 260 -> 275, 400-499 261 -> 274, 500-599 259 -> 271, 600-699 255 -> 272 of 297, 700-799 265 -> 272,
-800-899 264 -> 277, 900-999 272 -> 278 (all of 0-999: 2395 -> 2500 of 2727, boxes 717 -> 823 of 909, cylinders
-827 -> 826, spheres 851 as they were); fresh 1500-1599, measured once: 273 of 300 (boxes 89). Volumes,
+quadric; only where the planes held 75 % and the object is no cylinder). Each object draws its own RANSAC
+samples. On saved arrays (``replay_areas``), boxes within 5 % of 100: 100-199 79 -> 87 -> 91 (cuboid, then the
+wider band), 200-299 90 -> 95 -> 97, 300-399 72 -> 83 -> 87, 400-499 73 -> 85 -> 86, 500-599 79 -> 87 -> 91,
+600-699 74 -> 88 -> 91 (the right angles alone: 82, 91, 76, 75, 78, 80); spheres and cylinders unchanged. Main
+job (``objects-check``), areas within 5 %: 0-9 26 -> 27 of 30, 100-199 261 -> 273, 200-299 272 -> 280, 300-399
+260 -> 276, 400-499 261 -> 273, 500-599 259 -> 271, 600-699 255 -> 272 of 297, 700-799 265 -> 273, 800-899
+264 -> 278, 900-999 272 -> 278 (all of 0-999: 2395 -> 2501 of 2727, boxes 717 -> 822 of 909, cylinders 827 ->
+828, spheres 851 as they were); fresh 1500-1599, measured once: 273 of 300 (boxes 89). Volumes,
 distances and labels do not change. What the boxes still miss is mostly a face seen at 79-83 degrees whose
 blocks the truth cuts in part and the estimate, a degree steeper or shallower, all or none of (24 of the 52
 boxes still missed on the saved arrays of 100-199, 300-399, 400-499, 500-599, 600-699). Not used: leaving a ray
@@ -77,7 +78,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import minimize
 
 from mirrorstereo.check import check_shape
 from mirrorstereo.recon.cylinders import CylinderConfig, cylinder_depth, object_cylinder
@@ -110,6 +110,9 @@ class FacesConfig:
             and a face-on box then fell to the quadric, which rounds its edges (seed 660's box +14 %; on saved
             arrays of 100-199 / 300-399 / 600-699 boxes 87 / 83 / 88 -> 92 / 86 / 91 of 100, cylinders and
             spheres unchanged; a factor of 2 gave 93 / 86 / 93 but cost cylinders 2 / 0 / 1). 0: no second search.
+        wide_min_share: the second search only where the first one's planes hold this share of the points: a
+            ball's hold 35-63 % (10th-90th percentile, saved arrays of 100-199 and 600-699) and no wider band
+            makes it flat-faced, the boxes the wider band took held 88 % or more; the search cost 5 ms a frame.
         hypotheses: RANSAC's three-point planes per search, scored all at once.
         seed: seeds the RANSAC samples.
         cuboid: the planes are taken as faces of a cuboid (:func:`cuboid_planes`): refitted with their
@@ -134,6 +137,7 @@ class FacesConfig:
     hypotheses: int = 200
     seed: int = 0
     wide_band_factor: float = 1.5
+    wide_min_share: float = 0.75
     cuboid: bool = True
     edge_quantile: float = 0.999
     max_outside: float = 0.05
@@ -154,8 +158,9 @@ class FacesConfig:
         if not (self.steep_band_factor >= 0 and 0 < self.steep_min_share <= 1):
             raise ValueError(f"steep_band_factor, steep_min_share: expected >= 0 and a value in (0, 1], got "
                              f"{self.steep_band_factor}, {self.steep_min_share}")
-        if not (self.wide_band_factor == 0 or self.wide_band_factor >= 1):
-            raise ValueError(f"wide_band_factor: expected 0 or a value >= 1, got {self.wide_band_factor}")
+        if not (self.wide_band_factor == 0 or self.wide_band_factor >= 1) or not 0 <= self.wide_min_share <= 1:
+            raise ValueError(f"wide_band_factor, wide_min_share: expected 0 or a value >= 1, and a value in [0, 1], "
+                             f"got {self.wide_band_factor}, {self.wide_min_share}")
         if not 0.5 < self.edge_quantile <= 1:
             raise ValueError(f"edge_quantile: expected a value in (0.5, 1], got {self.edge_quantile}")
         if not (0 <= self.max_outside <= 1 and self.outside_band_factor > 0):
@@ -175,19 +180,44 @@ def object_planes(points_mm: np.ndarray, config: FacesConfig = FacesConfig(),
 def _planes_and_inliers(points_mm: np.ndarray, config: FacesConfig, rng: np.random.Generator
                         ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]] | None:
     """:func:`object_planes`'s planes and the indices into ``points_mm`` of each one's inliers."""
+    first = _first_search(points_mm, config, rng)
+    if first is None:
+        return None
+    return first[:2] if _flat_faced(*first, config) else _wider_search(points_mm, first[2], config, rng)
+
+
+def _first_search(points_mm: np.ndarray, config: FacesConfig, rng: np.random.Generator
+                  ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray], float] | None:
+    """:func:`_plane_search` within the band; None where the object has too few points for planes."""
     if len(points_mm) < MIN_FACE_POINTS:
         return None
     points = np.asarray(points_mm, np.float64)
-    half_width = config.band * float(np.median(points[:, 2]))
-    found = _plane_search(points, half_width, config, rng)
-    if found is None and config.wide_band_factor > 0:
-        found = _plane_search(points, config.wide_band_factor * half_width, config, rng)
-    return found
+    return _plane_search(points, config.band * float(np.median(points[:, 2])), config, rng)
+
+
+def _wider_search(points_mm: np.ndarray, held: float, config: FacesConfig, rng: np.random.Generator
+                  ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]] | None:
+    """The planes within ``wide_band_factor`` bands where those within the band held ``held`` of the points,
+    at least ``wide_min_share``; None where there is no such search or its planes make no flat-faced object."""
+    if config.wide_band_factor == 0 or held < config.wide_min_share:
+        return None
+    points = np.asarray(points_mm, np.float64)
+    found = _plane_search(points, config.wide_band_factor * config.band * float(np.median(points[:, 2])), config,
+                          rng)
+    return found[:2] if _flat_faced(*found, config) else None
+
+
+def _flat_faced(planes: list[tuple[np.ndarray, np.ndarray]], inliers: list[np.ndarray], held: float,
+                config: FacesConfig) -> bool:
+    """Whether the planes make a flat-faced object: they hold ``share`` of its points and meet at
+    ``min_angle_deg`` or more."""
+    return bool(planes) and held >= config.share and _least_angle_deg(planes) >= config.min_angle_deg
 
 
 def _plane_search(points: np.ndarray, half_width: float, config: FacesConfig, rng: np.random.Generator
-                  ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]] | None:
-    """Sequential RANSAC planes within ``half_width`` mm (and the steep search), as :func:`object_planes`."""
+                  ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray], float]:
+    """Sequential RANSAC planes within ``half_width`` mm, then the steep search: the planes, each one's
+    inliers (indices into the points (N, 3)) and the share of the points they hold."""
     left = np.ones(len(points), bool)
     planes, inliers = [], []
     least = config.min_plane_share * len(points)
@@ -201,19 +231,15 @@ def _plane_search(points: np.ndarray, half_width: float, config: FacesConfig, rn
         planes.append((centre, normal))
         inliers.append(np.flatnonzero(left)[on])
         left[inliers[-1]] = False
-    if not planes:
-        return None
     steep = config.steep_min_share * len(points)
-    if config.steep_band_factor > 0 and len(planes) < config.max_planes and left.sum() >= max(steep, 3):
+    if planes and config.steep_band_factor > 0 and len(planes) < config.max_planes and left.sum() >= max(steep, 3):
         found = ransac_plane(points[left], config.steep_band_factor * half_width, config.hypotheses, rng)
         if found is not None and found[2].sum() >= steep and _least_angle_deg([*planes, found[:2]]) >= \
                 config.min_angle_deg:
             planes.append(found[:2])
             inliers.append(np.flatnonzero(left)[found[2]])
             left[inliers[-1]] = False
-    if 1 - left.mean() < config.share or _least_angle_deg(planes) < config.min_angle_deg:
-        return None
-    return planes, inliers
+    return planes, inliers, float(1 - left.mean())
 
 
 def cuboid_planes(points_mm: np.ndarray, planes: list[tuple[np.ndarray, np.ndarray]], inliers: list[np.ndarray],
@@ -305,21 +331,35 @@ def convex_depth(faces: list[tuple[np.ndarray, np.ndarray]], offset: np.ndarray,
     return np.max(depths, axis=0)
 
 
-def _orthogonal_normals(normals: list[np.ndarray], scatters: list[np.ndarray]) -> list[np.ndarray]:
+def _orthogonal_normals(normals: list[np.ndarray], scatters: list[np.ndarray],
+                        iterations: int = 20) -> list[np.ndarray]:
     """Two or three mutually orthogonal unit normals near ``normals``, the columns of the rotation that
     minimises sum_k n_k^T S_k n_k (S_k (3, 3): the scatter of face k's inliers about their mean, mm^2), each
-    with the sign of the normal it replaces. (OpenCV's Rodrigues, not scipy's Rotation: that one looks for
-    torch, which the edge runtime must not import.)"""
+    with the sign of the normal it replaces.
+
+    Newton's method on a small rotation of the current frame (n_k -> exp([d]x) n_k, the cost's gradient and
+    Hessian in d taken at 0), from the first normal and the second made orthogonal to it: a few steps to
+    1e-12 rad, 0.2 ms (scipy's BFGS on the rotation vector: the same frame within 2e-6 degrees in 6.6 ms).
+    """
     first = normals[0] / np.linalg.norm(normals[0])
     second = normals[1] - (normals[1] @ first) * first
     second /= np.linalg.norm(second)
-    start = np.stack([first, second, np.cross(first, second)], axis=1)
-
-    def cost(rotvec: np.ndarray) -> float:
-        basis = cv2.Rodrigues(rotvec)[0] @ start
-        return float(sum(basis[:, k] @ scatter @ basis[:, k] for k, scatter in enumerate(scatters)))
-
-    basis = cv2.Rodrigues(minimize(cost, np.zeros(3), method="BFGS").x)[0] @ start
+    basis = np.stack([first, second, np.cross(first, second)], axis=1)
+    for _ in range(iterations):
+        gradient, hessian = np.zeros(3), np.zeros((3, 3))
+        for normal, scatter in zip(basis.T, scatters):
+            cross = np.cross(np.eye(3), normal)  # [n]x: [n]x d = n x d, so d x n = -[n]x d
+            pulled = scatter @ normal
+            gradient -= 2 * cross.T @ pulled
+            hessian += 2 * (cross.T @ scatter @ cross + 0.5 * (np.outer(pulled, normal) + np.outer(normal, pulled))
+                            - (normal @ pulled) * np.eye(3))
+        values, vectors = np.linalg.eigh(hessian)
+        # |eigenvalues|: away from the minimum a saddle's direction is still walked downhill
+        step = -(vectors / np.maximum(np.abs(values), 1e-12 * np.abs(values).max())) @ (vectors.T @ gradient)
+        step *= min(1.0, 0.1 / max(float(np.linalg.norm(step)), 1e-300))  # at most 0.1 rad a step
+        basis = cv2.Rodrigues(step)[0] @ basis  # not scipy's Rotation: it looks for torch, which the edge must not load
+        if np.linalg.norm(step) < 1e-12:
+            break
     return [basis[:, k] * np.sign(basis[:, k] @ normal) for k, normal in enumerate(normals)]
 
 
@@ -369,21 +409,25 @@ def faces_surface(depth_mm: np.ndarray, surface_mm: np.ndarray, labels: np.ndarr
     check_shape(offset, (*depth_mm.shape, 3), "rays offset")
     check_shape(slope, (*depth_mm.shape, 3), "rays slope")
     out = np.array(surface_mm, np.float32)
-    rng = None if config is None else np.random.default_rng(config.seed)
     depth = np.asarray(depth_mm, np.float64)
     measured = np.isfinite(depth)
     for label in np.unique(labels[labels > 0]):  # a loop over objects
         own = labels == label
         use = own & measured
         points = offset[use] + depth[use][:, None] * slope[use]
-        found = None if config is None else _planes_and_inliers(points, config, rng)
-        planes = None if found is None else found[0]
+        # each object its own samples: its fits do not depend on the frame's other objects
+        rng = None if config is None else np.random.default_rng((config.seed, int(label)))
+        first = None if config is None else _first_search(points, config, rng)
+        found = first[:2] if first is not None and _flat_faced(*first, config) else None
         o, s = offset[own].astype(np.float64), slope[own].astype(np.float64)
         cylinder = None
-        if cylinders is not None and (planes is None or len(planes) <= CYLINDER_PLANES):
-            # each object's own samples: its fit does not depend on the other objects in the frame
+        if cylinders is not None and (found is None or len(found[0]) <= CYLINDER_PLANES):
             cylinder = object_cylinder(points, s.mean(axis=0), cylinders,
                                        np.random.default_rng((cylinders.seed, int(label))))
+        if cylinder is None and found is None and first is not None:
+            # not flat-faced within the band, and no cylinder: planes within the wider band
+            found = _wider_search(points, first[2], config, rng)
+        planes = None if found is None else found[0]
         if cylinder is not None:
             entry = cylinder_depth(cylinder, o, s)
         elif planes is not None and config.cuboid:

@@ -157,7 +157,7 @@ def test_a_plane_that_leaves_the_objects_points_outside_is_no_face():
                                           ("max_planes", 0), ("min_plane_share", 0.0),
                                           ("steep_min_share", 0.0), ("edge_quantile", 0.4),
                                           ("max_outside", 1.5), ("outside_band_factor", 0.0),
-                                          ("wide_band_factor", 0.5)])
+                                          ("wide_band_factor", 0.5), ("wide_min_share", 1.5)])
 def test_faces_config_refuses_bad_settings(field, value):
     with pytest.raises(ValueError, match=field):
         FacesConfig(**{field: value})

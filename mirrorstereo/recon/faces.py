@@ -391,7 +391,8 @@ def faces_surface(depth_mm: np.ndarray, surface_mm: np.ndarray, labels: np.ndarr
     An object on at most two planes is tried as a cylinder first: a cylinder whose side shows as a narrow
     strip makes two planes at right angles too (seeds 100-199 and 400-499, saved arrays: cylinders 89 -> 91
     and 89 -> 91 of 100 within 5 %, boxes 80 -> 79 and 72 -> 74; trying those with three planes too cost 5
-    boxes on 100-199).
+    boxes on 100-199). An object the planes do not hold within the band is tried as a cylinder before the
+    wider band's planes (``FacesConfig.wide_band_factor``), which would take some cylinders as three planes.
 
     Args:
         depth_mm: (H, W) float measured depth, mm, NaN where none: the planes are fitted to its points.

@@ -492,6 +492,15 @@ def _main_job_errors(seed, measures):
         for name, measure in measures.items()}
 
 
+def _only_its_area_moved(rows, kind, before, after, volume=True):
+    """Between the measurements ``before`` and ``after`` of :func:`_main_job_errors`, the other kinds' errors
+    are the same, and with ``volume`` so is ``kind``'s volume: the change touches ``kind``'s area only."""
+    for other in {"sphere", "box", "cylinder"} - {kind}:
+        assert rows[after][other] == rows[before][other], (other, rows)
+    if volume:
+        assert rows[after][kind]["volume"] == rows[before][kind]["volume"], rows
+
+
 def test_the_main_jobs_box_takes_its_area_on_its_faces_planes():
     # Development seed 150's box: on the quadric surface its area came out -9.4 % (the quadric rounds the
     # edges where its faces meet, the rim's profile continues the front face over a narrow side face). Its
@@ -503,9 +512,7 @@ def test_the_main_jobs_box_takes_its_area_on_its_faces_planes():
                                   "faces": MeasureConfig(cylinders=None)})
     assert rows["quadric"]["box"]["area"] < -0.06, rows
     assert abs(rows["faces"]["box"]["area"]) <= 0.02, rows
-    for kind in ("sphere", "cylinder"):
-        assert rows["faces"][kind] == rows["quadric"][kind]
-    assert rows["faces"]["box"]["volume"] == rows["quadric"]["box"]["volume"]  # the area only
+    _only_its_area_moved(rows, "box", "quadric", "faces")
 
 
 def test_the_main_jobs_cylinder_takes_its_area_on_its_fitted_cylinder():
@@ -518,9 +525,7 @@ def test_the_main_jobs_cylinder_takes_its_area_on_its_fitted_cylinder():
     rows = _main_job_errors(166, {"faces": MeasureConfig(cylinders=None), "cylinders": MeasureConfig()})
     assert rows["faces"]["cylinder"]["area"] < -0.08, rows
     assert abs(rows["cylinders"]["cylinder"]["area"]) <= 0.02, rows
-    for kind in ("sphere", "box"):
-        assert rows["cylinders"][kind] == rows["faces"][kind]
-    assert rows["cylinders"]["cylinder"]["volume"] == rows["faces"]["cylinder"]["volume"]  # the area only
+    _only_its_area_moved(rows, "cylinder", "faces", "cylinders")
 
 
 def test_the_main_jobs_box_completes_a_face_without_depth_as_a_cuboid():
@@ -533,9 +538,7 @@ def test_the_main_jobs_box_completes_a_face_without_depth_as_a_cuboid():
                                   "cuboid": MeasureConfig()})
     assert rows["planes"]["box"]["area"] < -0.15, rows
     assert abs(rows["cuboid"]["box"]["area"]) <= 0.02, rows
-    for kind in ("sphere", "cylinder"):
-        assert rows["cuboid"][kind] == rows["planes"][kind]
-    assert rows["cuboid"]["box"]["volume"] == rows["planes"]["box"]["volume"]  # the area only
+    _only_its_area_moved(rows, "box", "planes", "cuboid")
 
 
 def test_the_main_jobs_box_with_a_noisier_face_is_found_in_a_wider_band():
@@ -548,8 +551,7 @@ def test_the_main_jobs_box_with_a_noisier_face_is_found_in_a_wider_band():
                                   "wider": MeasureConfig()})
     assert rows["one band"]["box"]["area"] > 0.2, rows
     assert abs(rows["wider"]["box"]["area"]) <= 0.03, rows
-    for kind in ("sphere", "cylinder"):
-        assert rows["wider"][kind] == rows["one band"][kind]
+    _only_its_area_moved(rows, "box", "one band", "wider", volume=False)
 
 
 def _traced_arrays_replay_the_checks_areas(folder, rows):
